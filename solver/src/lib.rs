@@ -1,0 +1,41 @@
+//! # concrete-mps
+//!
+//! Fresh-concrete flow with the MPS (Moving Particle Semi-implicit) method of
+//! Koshizuka & Oka (1996, Nucl. Sci. Eng. 123) and a Bingham material in the
+//! bi-viscosity form of the JCI L-type flow paper (the "seed", eqs. 12-14).
+//!
+//! Data flows one way:
+//! `scene` (TOML) -> `setup` (particles + walls) -> `solver` step loop -> `observe`.
+//! The FMU (`concrete-mps-fmu`) and the ROS 2 node (`concrete-mps-node`) are thin
+//! adapters over [`Simulation`]; nothing here knows about FMI or ROS.
+//!
+//! ```no_run
+//! use concrete_mps::{Scene, Simulation};
+//! let scene = Scene::builtin("lflow").unwrap();
+//! let mut sim = Simulation::from_scene(&scene).unwrap();
+//! sim.advance_to(2.0).unwrap();
+//! println!("L-flow after 2 s: {:.3} m", sim.observables().flow_distance_m);
+//! ```
+
+pub mod error;
+pub mod kernel;
+pub mod linalg;
+pub mod neighbors;
+pub mod observe;
+pub mod particles;
+pub mod pressure;
+pub mod record;
+pub mod rheology;
+pub mod scene;
+pub mod setup;
+pub mod simulation;
+pub mod solver;
+pub mod inlet;
+pub mod viscosity;
+mod par;
+
+pub use error::{SceneError, SimError};
+pub use observe::Observables;
+pub use rheology::{Rheology, RheologyModel};
+pub use scene::Scene;
+pub use simulation::{ParticleState, Simulation, Snapshot};

@@ -1,0 +1,295 @@
+//! Neighbour search: a uniform cell grid, fluid particles re-sorted by cell every
+//! step (walls once), and one compressed neighbour list per step that every
+//! operator of the step reuses.
+
+use nalgebra::SVector;
+use rayon::prelude::*;
+
+use crate::par;
+use crate::particles::Particles;
+
+/// A dense uniform grid over the domain box.
+#[derive(Debug, Clone)]
+pub struct Grid<const D: usize> {
+    pub origin: SVector<f64, D>,
+    pub cell: f64,
+    pub dims: [usize; D],
+    pub n_cells: usize,
+}
+
+impl<const D: usize> Grid<D> {
+    pub fn new(lo: SVector<f64, D>, hi: SVector<f64, D>, cell: f64) -> Self {
+        let mut dims = [1usize; D];
+        let mut n = 1usize;
+        for k in 0..D {
+            dims[k] = (((hi[k] - lo[k]) / cell).ceil() as usize).max(1);
+            n = n.saturating_mul(dims[k]);
+        }
+        Grid {
+            origin: lo,
+            cell,
+            dims,
+            n_cells: n,
+        }
+    }
+
+    /// Cell coordinates of a point, or None outside the grid.
+    #[inline]
+    pub fn coords(&self, x: &SVector<f64, D>) -> Option<[usize; D]> {
+        let mut c = [0usize; D];
+        for k in 0..D {
+            let f = (x[k] - self.origin[k]) / self.cell;
+            if !(f >= 0.0) || f >= self.dims[k] as f64 {
+                return None;
+            }
+            c[k] = f as usize;
+        }
+        Some(c)
+    }
+
+    #[inline]
+    pub fn index(&self, c: &[usize; D]) -> usize {
+        let mut idx = 0;
+        for k in (0..D).rev() {
+            idx = idx * self.dims[k] + c[k];
+        }
+        idx
+    }
+
+    /// Cell index of a point (the point must lie inside the grid).
+    #[inline]
+    pub fn cell_of(&self, x: &SVector<f64, D>) -> usize {
+        match self.coords(x) {
+            Some(c) => self.index(&c),
+            None => 0,
+        }
+    }
+
+    /// Whether a point lies inside the grid.
+    #[inline]
+    pub fn contains(&self, x: &SVector<f64, D>) -> bool {
+        self.coords(x).is_some()
+    }
+
+    /// Calls `f(cell)` for the 3^D cells around (and including) `c` that exist.
+    #[inline]
+    pub fn for_each_adjacent(&self, c: &[usize; D], mut f: impl FnMut(usize)) {
+        let total = 3usize.pow(D as u32);
+        'outer: for m in 0..total {
+            let mut rem = m;
+            let mut cc = [0usize; D];
+            for k in 0..D {
+                let off = (rem % 3) as i64 - 1;
+                rem /= 3;
+                let v = c[k] as i64 + off;
+                if v < 0 || v >= self.dims[k] as i64 {
+                    continue 'outer;
+                }
+                cc[k] = v as usize;
+            }
+            f(self.index(&cc));
+        }
+    }
+}
+
+/// Start offsets of each cell's particles within one group of the particle array.
+#[derive(Debug, Clone, Default)]
+pub struct CellRanges {
+    /// Absolute index of the first particle of the group.
+    pub base: usize,
+    /// `start[c]..start[c+1]` (relative to `base`) are the group's particles in cell c.
+    pub start: Vec<u32>,
+}
+
+impl CellRanges {
+    #[inline]
+    pub fn range(&self, c: usize) -> std::ops::Range<usize> {
+        self.base + self.start[c] as usize..self.base + self.start[c + 1] as usize
+    }
+}
+
+/// Counting sort of `pos[range]` by cell: returns the permutation (new -> old, relative)
+/// and the cell ranges.
+pub fn sort_by_cell<const D: usize>(
+    grid: &Grid<D>,
+    pos: &[SVector<f64, D>],
+    base: usize,
+) -> (Vec<u32>, CellRanges) {
+    let cells: Vec<u32> = pos.iter().map(|x| grid.cell_of(x) as u32).collect();
+    let mut start = vec![0u32; grid.n_cells + 1];
+    for &c in &cells {
+        start[c as usize + 1] += 1;
+    }
+    for c in 0..grid.n_cells {
+        start[c + 1] += start[c];
+    }
+    let mut fill = start.clone();
+    let mut perm = vec![0u32; pos.len()];
+    for (i, &c) in cells.iter().enumerate() {
+        let slot = &mut fill[c as usize];
+        perm[*slot as usize] = i as u32;
+        *slot += 1;
+    }
+    (perm, CellRanges { base, start })
+}
+
+/// Compressed neighbour lists of the non-dummy particles (`n_dummy..len`).
+#[derive(Debug, Clone, Default)]
+pub struct NeighborList {
+    /// First particle that has a row (= n_dummy).
+    pub first: usize,
+    /// Row `i - first` spans `offsets[i-first]..offsets[i-first+1]` in `index`.
+    pub offsets: Vec<u32>,
+    pub index: Vec<u32>,
+    /// Cutoff radius (m) of the search.
+    pub cutoff: f64,
+}
+
+impl NeighborList {
+    /// Neighbours of particle i (empty for dummies and for walls far from fluid).
+    #[inline]
+    pub fn of(&self, i: usize) -> &[u32] {
+        if i < self.first {
+            return &[];
+        }
+        let r = i - self.first;
+        &self.index[self.offsets[r] as usize..self.offsets[r + 1] as usize]
+    }
+
+    /// Total entries (for statistics).
+    pub fn len(&self) -> usize {
+        self.index.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.index.is_empty()
+    }
+}
+
+/// The three groups' cell ranges.
+#[derive(Debug, Clone, Default)]
+pub struct GroupCells {
+    pub dummy: CellRanges,
+    pub wall: CellRanges,
+    pub fluid: CellRanges,
+}
+
+/// Build the neighbour list of every fluid particle and of every wall particle that
+/// has fluid in an adjacent cell, with the given cutoff, at positions `pos`.
+pub fn build_list<const D: usize>(
+    grid: &Grid<D>,
+    cells: &GroupCells,
+    p: &Particles<D>,
+    pos: &[SVector<f64, D>],
+    cutoff: f64,
+) -> NeighborList {
+    let first = p.n_dummy;
+    let rows = p.len() - first;
+    let fs = p.fluid_start();
+    let c2 = cutoff * cutoff;
+    let chunk_rows = par::CHUNK;
+    let n_chunks = rows.div_ceil(chunk_rows);
+    let build_chunk = |ch: usize| -> (Vec<u32>, Vec<u32>) {
+        let lo = first + ch * chunk_rows;
+        let hi = (lo + chunk_rows).min(p.len());
+        let mut counts = Vec::with_capacity(hi - lo);
+        let mut idx = Vec::with_capacity((hi - lo) * 32);
+        for i in lo..hi {
+            let before = idx.len();
+            let xi = pos[i];
+            if let Some(c) = grid.coords(&xi) {
+                let mut wanted = true;
+                if i < fs {
+                    // A wall row is only needed when fluid is near.
+                    let mut any = false;
+                    grid.for_each_adjacent(&c, |cc| {
+                        if !cells.fluid.range(cc).is_empty() {
+                            any = true;
+                        }
+                    });
+                    wanted = any;
+                }
+                if wanted {
+                    grid.for_each_adjacent(&c, |cc| {
+                        for group in [&cells.dummy, &cells.wall, &cells.fluid] {
+                            for j in group.range(cc) {
+                                if j == i {
+                                    continue;
+                                }
+                                let d = pos[j] - xi;
+                                if d.norm_squared() < c2 {
+                                    idx.push(j as u32);
+                                }
+                            }
+                        }
+                    });
+                }
+            }
+            counts.push((idx.len() - before) as u32);
+        }
+        (counts, idx)
+    };
+    let parts: Vec<(Vec<u32>, Vec<u32>)> = if rows < par::SERIAL_BELOW {
+        (0..n_chunks).map(build_chunk).collect()
+    } else {
+        (0..n_chunks).into_par_iter().map(build_chunk).collect()
+    };
+    let total: usize = parts.iter().map(|(_, i)| i.len()).sum();
+    let mut offsets = Vec::with_capacity(rows + 1);
+    let mut index = Vec::with_capacity(total);
+    offsets.push(0u32);
+    for (counts, idx) in parts {
+        for c in counts {
+            let last = *offsets.last().unwrap_or(&0);
+            offsets.push(last + c);
+        }
+        index.extend_from_slice(&idx);
+    }
+    NeighborList {
+        first,
+        offsets,
+        index,
+        cutoff,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    #[test]
+    fn list_matches_brute_force() {
+        let mut p = Particles::<2>::empty();
+        let mut s = 12345u64;
+        let mut rnd = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..500 {
+            p.push_fluid(Vector2::new(rnd(), rnd()), Vector2::zeros());
+        }
+        let grid = Grid::new(Vector2::new(0.0, 0.0), Vector2::new(1.0, 1.0), 0.1);
+        let (perm, fluid) = sort_by_cell(&grid, &p.pos, 0);
+        p.permute_fluid(&perm);
+        let empty = CellRanges {
+            base: 0,
+            start: vec![0; grid.n_cells + 1],
+        };
+        let cells = GroupCells {
+            dummy: empty.clone(),
+            wall: empty,
+            fluid,
+        };
+        let list = build_list(&grid, &cells, &p, &p.pos, 0.1);
+        for i in 0..p.len() {
+            let mut got: Vec<u32> = list.of(i).to_vec();
+            got.sort();
+            let want: Vec<u32> = (0..p.len())
+                .filter(|&j| j != i && (p.pos[j] - p.pos[i]).norm() < 0.1)
+                .map(|j| j as u32)
+                .collect();
+            assert_eq!(got, want, "particle {i}");
+        }
+    }
+}

@@ -1,0 +1,97 @@
+//! Deterministic parallel helpers: reductions over fixed chunks, so a sum has the
+//! same bits whatever the thread count (rayon's own reduce tree depends on scheduling).
+
+use rayon::prelude::*;
+
+/// Chunk length of every parallel loop and reduction.
+pub const CHUNK: usize = 2048;
+
+/// Below this many items, loops run on the calling thread (no rayon overhead).
+pub const SERIAL_BELOW: usize = 4096;
+
+/// Sum of `f(i)` over `0..n` in fixed chunks, combined in order: bit-identical for any thread count.
+pub fn sum<F>(n: usize, f: F) -> f64
+where
+    F: Fn(usize) -> f64 + Sync,
+{
+    if n < SERIAL_BELOW {
+        return (0..n).map(f).sum();
+    }
+    let chunks = n.div_ceil(CHUNK);
+    let partial: Vec<f64> = (0..chunks)
+        .into_par_iter()
+        .map(|c| {
+            let lo = c * CHUNK;
+            let hi = (lo + CHUNK).min(n);
+            (lo..hi).map(&f).sum::<f64>()
+        })
+        .collect();
+    partial.iter().sum()
+}
+
+/// Maximum of `f(i)` over `0..n` (0 for n = 0); order-independent, so exact.
+pub fn max<F>(n: usize, f: F) -> f64
+where
+    F: Fn(usize) -> f64 + Sync,
+{
+    if n < SERIAL_BELOW {
+        return (0..n).map(f).fold(0.0, f64::max);
+    }
+    (0..n).into_par_iter().map(&f).reduce(|| 0.0, f64::max)
+}
+
+/// `out[i] = f(i)` for every i, in parallel when large.
+pub fn fill<T, F>(out: &mut [T], f: F)
+where
+    T: Send,
+    F: Fn(usize) -> T + Sync,
+{
+    if out.len() < SERIAL_BELOW {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = f(i);
+        }
+    } else {
+        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, chunk)| {
+            for (k, o) in chunk.iter_mut().enumerate() {
+                *o = f(c * CHUNK + k);
+            }
+        });
+    }
+}
+
+/// `f(i, &mut out[i])` for every i, in parallel when large.
+pub fn update<T, F>(out: &mut [T], f: F)
+where
+    T: Send,
+    F: Fn(usize, &mut T) + Sync,
+{
+    if out.len() < SERIAL_BELOW {
+        for (i, o) in out.iter_mut().enumerate() {
+            f(i, o);
+        }
+    } else {
+        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, chunk)| {
+            for (k, o) in chunk.iter_mut().enumerate() {
+                f(c * CHUNK + k, o);
+            }
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sum_is_independent_of_thread_count() {
+        let n = 100_003;
+        let f = |i: usize| ((i as f64) * 0.37).sin() * 1e-3 + 1.0 / (1.0 + i as f64);
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let a = one.install(|| sum(n, f));
+        let b = two.install(|| sum(n, f));
+        assert_eq!(a.to_bits(), b.to_bits());
+        let serial: f64 = (0..n).map(f).sum();
+        assert!((a - serial).abs() < 1e-9 * serial.abs());
+    }
+}

@@ -1,0 +1,178 @@
+//! Constitutive laws: effective viscosity `eta_eff(gdot)` and the unyielded test.
+//!
+//! The seed (JCI L-flow paper, eqs. 12-14) models fresh concrete as a Bingham
+//! fluid regularised by a bi-viscosity law: below the critical shear rate
+//! `pi_c = beta tau_y / eta` the material is "unyielded" and takes the large
+//! viscosity `eta_0 = eta + tau_y / pi_c = eta (1 + 1/beta)`, so the stress is
+//! continuous at `pi_c`.
+
+use serde::{Deserialize, Serialize};
+
+/// Which regularisation of the yield stress.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum RheologyModel {
+    /// eta_eff = eta (tau_y ignored).
+    Newtonian,
+    /// The seed's bi-viscosity Bingham model (default).
+    #[default]
+    Bingham,
+    /// Papanastasiou (1987): eta + tau_y (1 - exp(-m gdot)) / gdot.
+    Papanastasiou,
+    /// Herschel-Bulkley tau = tau_y + K gdot^n, bi-viscosity regularised below pi_c.
+    HerschelBulkley,
+}
+
+/// A material law with its parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Rheology {
+    pub model: RheologyModel,
+    /// Yield stress tau_y (Pa).
+    pub yield_stress: f64,
+    /// Plastic viscosity eta (Pa s); the consistency K for Herschel-Bulkley.
+    pub plastic_viscosity: f64,
+    /// Bi-viscosity factor beta (seed: 0.02).
+    pub beta: f64,
+    /// Papanastasiou exponent m (s).
+    pub papanastasiou_m: f64,
+    /// Herschel-Bulkley flow index n.
+    pub flow_index: f64,
+}
+
+impl Rheology {
+    /// The seed's Bingham bi-viscosity law.
+    pub fn bingham(yield_stress: f64, plastic_viscosity: f64, beta: f64) -> Self {
+        Rheology {
+            model: RheologyModel::Bingham,
+            yield_stress,
+            plastic_viscosity,
+            beta,
+            papanastasiou_m: 100.0,
+            flow_index: 1.0,
+        }
+    }
+
+    pub fn newtonian(viscosity: f64) -> Self {
+        Rheology {
+            model: RheologyModel::Newtonian,
+            yield_stress: 0.0,
+            ..Rheology::bingham(0.0, viscosity, 0.02)
+        }
+    }
+
+    /// Whether the law has a yield stress at all.
+    pub fn has_yield_stress(&self) -> bool {
+        self.model != RheologyModel::Newtonian && self.yield_stress > 0.0
+    }
+
+    /// Critical shear rate pi_c = beta tau_y / eta (seed eq. 13); 0 without yield stress.
+    pub fn critical_shear_rate(&self) -> f64 {
+        if !self.has_yield_stress() {
+            return 0.0;
+        }
+        self.beta * self.yield_stress / self.plastic_viscosity
+    }
+
+    /// Viscosity of the unyielded (plug) state, eta_0 = eta (1 + 1/beta) for Bingham.
+    pub fn plug_viscosity(&self) -> f64 {
+        self.effective_viscosity(0.0)
+    }
+
+    /// Unyielded test of the seed: gdot < pi_c.
+    #[inline]
+    pub fn is_unyielded(&self, gdot: f64) -> bool {
+        self.has_yield_stress() && gdot < self.critical_shear_rate()
+    }
+
+    /// Effective viscosity eta_eff(gdot) (Pa s); finite for every gdot >= 0.
+    #[inline]
+    pub fn effective_viscosity(&self, gdot: f64) -> f64 {
+        let eta = self.plastic_viscosity;
+        if !self.has_yield_stress() {
+            return eta;
+        }
+        let tau = self.yield_stress;
+        let pc = self.critical_shear_rate();
+        match self.model {
+            RheologyModel::Newtonian => eta,
+            RheologyModel::Bingham => {
+                if gdot >= pc {
+                    eta + tau / gdot
+                } else {
+                    eta + tau / pc
+                }
+            }
+            RheologyModel::Papanastasiou => {
+                let m = self.papanastasiou_m;
+                let x = m * gdot;
+                // (1 - exp(-x)) / gdot -> m as gdot -> 0; use expm1 for accuracy.
+                let yield_part = if x < 1e-8 { m } else { -(-x).exp_m1() / gdot };
+                eta + tau * yield_part
+            }
+            RheologyModel::HerschelBulkley => {
+                let n = self.flow_index;
+                let g = gdot.max(pc);
+                tau / g + eta * g.powf(n - 1.0)
+            }
+        }
+    }
+
+    /// Shear stress tau(gdot) = eta_eff gdot (Pa).
+    pub fn stress(&self, gdot: f64) -> f64 {
+        self.effective_viscosity(gdot) * gdot
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bingham_biviscosity_matches_seed() {
+        let r = Rheology::bingham(125.0, 50.0, 0.02);
+        let pc = r.critical_shear_rate();
+        assert!((pc - 0.05).abs() < 1e-15);
+        // eta_0 = eta (1 + 1/beta) = 51 eta
+        assert!((r.plug_viscosity() - 51.0 * 50.0).abs() < 1e-9);
+        // stress continuous at pi_c
+        let below = r.stress(pc * (1.0 - 1e-9));
+        let above = r.stress(pc * (1.0 + 1e-9));
+        assert!((below - above).abs() < 1e-6 * above);
+        // flowing: tau = tau_y + eta gdot
+        assert!((r.stress(2.0) - (125.0 + 100.0)).abs() < 1e-9);
+        assert!(r.is_unyielded(0.049));
+        assert!(!r.is_unyielded(0.051));
+    }
+
+    #[test]
+    fn newtonian_has_no_plug() {
+        let r = Rheology::newtonian(1e-3);
+        assert_eq!(r.effective_viscosity(0.0), 1e-3);
+        assert!(!r.is_unyielded(0.0));
+        let b0 = Rheology::bingham(0.0, 2.0, 0.02);
+        assert_eq!(b0.effective_viscosity(0.0), 2.0);
+        assert!(!b0.is_unyielded(0.0));
+    }
+
+    #[test]
+    fn papanastasiou_limits() {
+        let mut r = Rheology::bingham(100.0, 10.0, 0.02);
+        r.model = RheologyModel::Papanastasiou;
+        r.papanastasiou_m = 50.0;
+        // gdot -> 0: eta + tau m
+        assert!((r.effective_viscosity(0.0) - (10.0 + 100.0 * 50.0)).abs() < 1e-9);
+        // large gdot: approaches Bingham
+        let g = 10.0;
+        let bingham = 10.0 + 100.0 / g;
+        assert!((r.effective_viscosity(g) - bingham).abs() < 1e-9 * bingham + 1e-12);
+    }
+
+    #[test]
+    fn herschel_bulkley_shear_thinning() {
+        let mut r = Rheology::bingham(50.0, 20.0, 0.02);
+        r.model = RheologyModel::HerschelBulkley;
+        r.flow_index = 0.5;
+        let g = 4.0;
+        assert!((r.stress(g) - (50.0 + 20.0 * 2.0)).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,370 @@
+//! Scene files (TOML): the format, its validation, and the built-in scenes.
+//!
+//! Every error names the field that is wrong (`material.plastic_viscosity`,
+//! `walls[2].max`, ...); the TOML parser adds line and column for syntax and
+//! type errors. Nothing here panics on user input.
+
+mod builtin;
+mod validate;
+pub(crate) use validate::scene_bounds as validate_bounds;
+
+pub use builtin::{builtin_names, builtin_text, BUILTINS};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::SceneError;
+use crate::rheology::RheologyModel;
+
+/// Hard ceiling on the particle count a scene may ask for (before any allocation).
+pub const DEFAULT_MAX_PARTICLES: u64 = 5_000_000;
+
+/// A complete, validated description of one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Short name (used for output folders).
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// 2 or 3.
+    pub dimension: usize,
+    /// Initial particle spacing l0 (m).
+    pub particle_spacing: f64,
+    /// Out-of-plane width of a 2D scene (m): turns areas into volumes and a
+    /// volumetric pour rate (m3/s) into an area rate (m2/s). Ignored in 3D.
+    #[serde(default = "default_width")]
+    pub out_of_plane_width: f64,
+    pub material: Material,
+    /// Gravity (m/s2), one component per dimension.
+    pub gravity: Vec<f64>,
+    /// Solid regions; wall and dummy particle layers are generated where fluid can reach.
+    #[serde(default)]
+    pub walls: Vec<Solid>,
+    /// Solid regions that are removed at `open_time` (the L-box gate).
+    #[serde(default)]
+    pub gates: Vec<Gate>,
+    /// Regions filled with fluid at t = 0.
+    #[serde(default)]
+    pub fluid: Vec<BoxRegion>,
+    #[serde(default)]
+    pub inlet: Option<InletSpec>,
+    pub time: TimeControl,
+    #[serde(default)]
+    pub observe: ObserveSpec,
+    #[serde(default)]
+    pub solver: SolverSpec,
+}
+
+fn default_width() -> f64 {
+    1.0
+}
+
+/// The material: density and rheology.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    #[serde(default)]
+    pub model: RheologyModel,
+    /// kg/m3
+    pub density: f64,
+    /// Pa (0 = Newtonian)
+    #[serde(default)]
+    pub yield_stress: f64,
+    /// Pa s (the consistency K for Herschel-Bulkley)
+    pub plastic_viscosity: f64,
+    /// Bi-viscosity factor of the seed: pi_c = beta tau_y / eta (default 0.02).
+    #[serde(default = "default_beta")]
+    pub beta: f64,
+    /// Papanastasiou exponent m (s); default 100 s.
+    #[serde(default = "default_m")]
+    pub papanastasiou_m: f64,
+    /// Herschel-Bulkley flow index n; default 1.
+    #[serde(default = "default_n")]
+    pub flow_index: f64,
+}
+
+fn default_beta() -> f64 {
+    0.02
+}
+fn default_m() -> f64 {
+    100.0
+}
+fn default_n() -> f64 {
+    1.0
+}
+
+/// An axis-aligned box (`min`, `max`, one component per dimension).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxRegion {
+    pub min: Vec<f64>,
+    pub max: Vec<f64>,
+}
+
+/// A solid: an axis-aligned box, or (2D) a polyline with a thickness.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Solid {
+    Box { min: Vec<f64>, max: Vec<f64> },
+    /// Every point within `thickness / 2` of the polyline is solid (2D).
+    Polyline { points: Vec<Vec<f64>>, thickness: f64 },
+    /// A cylinder (3D): axis from `a` to `b`, radius (reinforcing bars).
+    Cylinder { a: Vec<f64>, b: Vec<f64>, radius: f64 },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gate {
+    pub min: Vec<f64>,
+    pub max: Vec<f64>,
+    /// Simulated time (s) at which the gate is lifted (instantly).
+    #[serde(default)]
+    pub open_time: f64,
+}
+
+/// A pour inlet: a nozzle of `width` centred at `position`, pouring along `direction`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InletSpec {
+    pub position: Vec<f64>,
+    pub direction: Vec<f64>,
+    /// Nozzle width (m): the slot length in 2D, the side of a square nozzle in 3D.
+    pub width: f64,
+    /// Volumetric pour rate (m3/s) from t = 0 (changed later through the API or `schedule`).
+    #[serde(default)]
+    pub rate: f64,
+    /// Optional piecewise-constant schedule `[[t0, rate0], [t1, rate1], ...]` (s, m3/s).
+    #[serde(default)]
+    pub schedule: Vec<[f64; 2]>,
+}
+
+/// Time control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeControl {
+    /// End of the run (s).
+    pub end_time: f64,
+    /// Fixed time step (s). When absent, the step adapts to `courant`.
+    #[serde(default)]
+    pub dt: Option<f64>,
+    /// Courant number u_max dt / l0 of the adaptive step.
+    #[serde(default = "default_courant")]
+    pub courant: f64,
+    /// Cap of the adaptive step (s).
+    #[serde(default = "default_max_dt")]
+    pub max_dt: f64,
+    /// End the run by the seed's stop rule (>= `stop_fraction` of the concrete unyielded).
+    #[serde(default)]
+    pub stop_rule: bool,
+    #[serde(default = "default_stop_fraction")]
+    pub stop_fraction: f64,
+    /// The stop rule is not checked before this time (s).
+    #[serde(default = "default_stop_min_time")]
+    pub stop_min_time: f64,
+}
+
+fn default_courant() -> f64 {
+    0.2
+}
+fn default_max_dt() -> f64 {
+    2e-3
+}
+fn default_stop_fraction() -> f64 {
+    0.9
+}
+fn default_stop_min_time() -> f64 {
+    0.5
+}
+
+/// What to measure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObserveSpec {
+    /// Axis of the flow distance (0 = x).
+    #[serde(default)]
+    pub axis: usize,
+    /// Coordinate of the opening / inlet wall from which the flow distance is measured (m).
+    #[serde(default)]
+    pub origin: f64,
+    /// Distances (m) whose arrival times are reported (L-box: T20, T40 at 0.2 and 0.4 m).
+    #[serde(default)]
+    pub arrival_distances: Vec<f64>,
+    /// Positions along the axis (m) where the final fluid height is reported (L-box H1, H2).
+    #[serde(default)]
+    pub height_probes: Vec<f64>,
+    /// Initial positions of tracer particles (the nearest fluid particle is followed).
+    #[serde(default)]
+    pub tracers: Vec<Vec<f64>>,
+}
+
+impl Default for ObserveSpec {
+    fn default() -> Self {
+        ObserveSpec {
+            axis: 0,
+            origin: 0.0,
+            arrival_distances: Vec::new(),
+            height_probes: Vec::new(),
+            tracers: Vec::new(),
+        }
+    }
+}
+
+/// Source term of the pressure Poisson equation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PpeSource {
+    /// Koshizuka & Oka: number-density deviation, relaxed by `gamma`.
+    Density,
+    /// Tanaka & Masunaga (2010): velocity divergence plus `gamma` x density deviation.
+    #[default]
+    Mixed,
+}
+
+/// Numerical settings (defaults follow physics.md 1 / MPS-Basic).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverSpec {
+    /// Effective radius of number density and gradient, in l0.
+    #[serde(default = "default_re_n")]
+    pub re_number_density: f64,
+    /// Effective radius of the Laplacian (PPE, viscosity), in l0.
+    #[serde(default = "default_re_l")]
+    pub re_laplacian: f64,
+    #[serde(default)]
+    pub ppe_source: PpeSource,
+    /// Relaxation of the density term of the PPE source.
+    #[serde(default = "default_gamma")]
+    pub gamma: f64,
+    /// Weak compressibility alpha (1/Pa) on the PPE diagonal.
+    #[serde(default = "default_alpha")]
+    pub compressibility: f64,
+    /// Free-surface threshold beta_s (n* < beta_s n0). Default 0.97 (2D), 0.98 (3D).
+    #[serde(default)]
+    pub surface_threshold: Option<f64>,
+    /// Relative residual of the PPE Krylov solve.
+    #[serde(default = "default_tol")]
+    pub ppe_tolerance: f64,
+    /// Relative residual of the implicit viscosity solve.
+    #[serde(default = "default_tol")]
+    pub viscosity_tolerance: f64,
+    #[serde(default = "default_wall_layers")]
+    pub wall_layers: u32,
+    #[serde(default = "default_wall_layers")]
+    pub dummy_layers: u32,
+    /// Collision distance, in l0.
+    #[serde(default = "default_collision")]
+    pub collision_distance: f64,
+    #[serde(default = "default_restitution")]
+    pub restitution: f64,
+    /// Refuse scenes that would need more particles than this (checked before allocating).
+    #[serde(default = "default_max_particles")]
+    pub max_particles: u64,
+    /// Smooth the strain rate over the neighbourhood before the yield test.
+    #[serde(default = "default_true")]
+    pub smooth_strain_rate: bool,
+}
+
+fn default_re_n() -> f64 {
+    2.1
+}
+fn default_re_l() -> f64 {
+    3.1
+}
+fn default_gamma() -> f64 {
+    0.2
+}
+fn default_alpha() -> f64 {
+    0.45e-9
+}
+fn default_tol() -> f64 {
+    1e-7
+}
+fn default_wall_layers() -> u32 {
+    2
+}
+fn default_collision() -> f64 {
+    0.5
+}
+fn default_restitution() -> f64 {
+    0.2
+}
+fn default_max_particles() -> u64 {
+    DEFAULT_MAX_PARTICLES
+}
+fn default_true() -> bool {
+    true
+}
+
+impl Default for SolverSpec {
+    fn default() -> Self {
+        SolverSpec {
+            re_number_density: default_re_n(),
+            re_laplacian: default_re_l(),
+            ppe_source: PpeSource::default(),
+            gamma: default_gamma(),
+            compressibility: default_alpha(),
+            surface_threshold: None,
+            ppe_tolerance: default_tol(),
+            viscosity_tolerance: default_tol(),
+            wall_layers: default_wall_layers(),
+            dummy_layers: default_wall_layers(),
+            collision_distance: default_collision(),
+            restitution: default_restitution(),
+            max_particles: default_max_particles(),
+            smooth_strain_rate: default_true(),
+        }
+    }
+}
+
+impl Scene {
+    /// Parse and validate a TOML scene.
+    pub fn from_toml_str(text: &str) -> Result<Scene, SceneError> {
+        let scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse(e.to_string()))?;
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    /// A built-in scene by name (`lflow`, `dam-break`, ...).
+    pub fn builtin(name: &str) -> Option<Scene> {
+        let text = builtin_text(name)?;
+        // Built-ins are tested to parse; a failure here is a bug, reported as None.
+        Scene::from_toml_str(text).ok()
+    }
+
+    /// A built-in name or a path to a TOML file.
+    pub fn load(name_or_path: &str) -> Result<Scene, SceneError> {
+        if let Some(text) = builtin_text(name_or_path) {
+            return Scene::from_toml_str(text);
+        }
+        let text = std::fs::read_to_string(name_or_path)
+            .map_err(|e| SceneError::Unknown(name_or_path.to_string(), e.to_string()))?;
+        Scene::from_toml_str(&text)
+    }
+
+    /// Serialize back to TOML (used to write the scene a run actually used).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Volume represented by one particle (m3): l0^3 in 3D, l0^2 x width in 2D.
+    pub fn particle_volume(&self) -> f64 {
+        let l0 = self.particle_spacing;
+        if self.dimension == 2 {
+            l0 * l0 * self.out_of_plane_width
+        } else {
+            l0 * l0 * l0
+        }
+    }
+
+    /// Re-validate after a change made through the API (e.g. a new spacing).
+    pub fn validate(&self) -> Result<(), SceneError> {
+        validate::validate(self)
+    }
+
+    /// The surface threshold beta_s in force (0.97 in 2D, 0.98 in 3D unless set).
+    pub fn surface_threshold(&self) -> f64 {
+        self.solver
+            .surface_threshold
+            .unwrap_or(if self.dimension == 3 { 0.98 } else { 0.97 })
+    }
+}

@@ -1,0 +1,412 @@
+//! Build a simulation's particles from a scene: fluid, wall and dummy particles on
+//! one lattice (physics.md 5: fluid and walls start on one lattice).
+//!
+//! Wall ("boundary" in the seed) and dummy ("wall" in the seed) layers are generated
+//! only where fluid can reach: a flood fill from the fluid blocks and the inlet
+//! through non-solid lattice points (gates count as open), limited to the bounding
+//! box of the walls. A solid point within `wall_layers` spacings of reachable space
+//! becomes a wall particle, within `wall_layers + dummy_layers` a dummy particle;
+//! deeper points are not generated.
+
+use std::collections::VecDeque;
+
+use nalgebra::SVector;
+
+use crate::error::SceneError;
+use crate::particles::{Particles, NO_GATE};
+use crate::scene::{Scene, Solid};
+
+/// What `build` returns.
+#[derive(Debug, Clone)]
+pub struct Built<const D: usize> {
+    pub particles: Particles<D>,
+    /// Open time of each gate.
+    pub gate_open_times: Vec<f64>,
+    /// Box in which particles live (beyond it they have escaped).
+    pub domain_lo: SVector<f64, D>,
+    pub domain_hi: SVector<f64, D>,
+    /// Particle ids followed as tracers.
+    pub tracer_ids: Vec<u32>,
+}
+
+fn to_vec<const D: usize>(v: &[f64]) -> SVector<f64, D> {
+    SVector::<f64, D>::from_fn(|k, _| v.get(k).copied().unwrap_or(0.0))
+}
+
+/// Inside a box; a box thinner than one spacing along an axis is widened to one
+/// spacing about its centre, so a thin wall always holds a lattice layer.
+fn in_box<const D: usize>(x: &SVector<f64, D>, min: &[f64], max: &[f64], l0: f64) -> bool {
+    (0..D).all(|k| {
+        let (mut a, mut b) = (min[k], max[k]);
+        if b - a < l0 {
+            let c = 0.5 * (a + b);
+            a = c - 0.5 * l0;
+            b = c + 0.5 * l0;
+        }
+        x[k] >= a && x[k] <= b
+    })
+}
+
+fn dist_to_segment<const D: usize>(x: &SVector<f64, D>, a: &SVector<f64, D>, b: &SVector<f64, D>) -> f64 {
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    let t = if len2 > 0.0 {
+        ((x - a).dot(&ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (x - (a + ab * t)).norm()
+}
+
+fn in_solid<const D: usize>(x: &SVector<f64, D>, s: &Solid, l0: f64) -> bool {
+    match s {
+        Solid::Box { min, max } => in_box(x, min, max, l0),
+        Solid::Polyline { points, thickness } => {
+            let half = (0.5 * thickness).max(0.5 * l0);
+            points
+                .windows(2)
+                .any(|w| dist_to_segment(x, &to_vec::<D>(&w[0]), &to_vec::<D>(&w[1])) <= half)
+        }
+        Solid::Cylinder { a, b, radius } => {
+            dist_to_segment(x, &to_vec::<D>(a), &to_vec::<D>(b)) <= radius.max(0.5 * l0)
+        }
+    }
+}
+
+/// A regular lattice of points `(i + 0.5) l0` covering a box.
+struct Lattice<const D: usize> {
+    l0: f64,
+    lo_index: [i64; D],
+    dims: [usize; D],
+    len: usize,
+}
+
+impl<const D: usize> Lattice<D> {
+    fn new(lo: &[f64], hi: &[f64], l0: f64) -> Self {
+        let mut lo_index = [0i64; D];
+        let mut dims = [0usize; D];
+        let mut len = 1usize;
+        for k in 0..D {
+            let a = (lo[k] / l0 - 0.5).floor() as i64;
+            let b = (hi[k] / l0 - 0.5).ceil() as i64;
+            lo_index[k] = a;
+            dims[k] = (b - a + 1).max(1) as usize;
+            len = len.saturating_mul(dims[k]);
+        }
+        Lattice {
+            l0,
+            lo_index,
+            dims,
+            len,
+        }
+    }
+
+    fn coords(&self, mut flat: usize) -> [usize; D] {
+        let mut c = [0usize; D];
+        for k in 0..D {
+            c[k] = flat % self.dims[k];
+            flat /= self.dims[k];
+        }
+        c
+    }
+
+    fn flat(&self, c: &[i64; D]) -> Option<usize> {
+        let mut idx = 0usize;
+        for k in (0..D).rev() {
+            if c[k] < 0 || c[k] >= self.dims[k] as i64 {
+                return None;
+            }
+            idx = idx * self.dims[k] + c[k] as usize;
+        }
+        Some(idx)
+    }
+
+    fn point(&self, c: &[usize; D]) -> SVector<f64, D> {
+        SVector::<f64, D>::from_fn(|k, _| ((self.lo_index[k] + c[k] as i64) as f64 + 0.5) * self.l0)
+    }
+
+    fn nearest(&self, x: &SVector<f64, D>) -> Option<usize> {
+        let mut c = [0i64; D];
+        for k in 0..D {
+            c[k] = (x[k] / self.l0 - 0.5).round() as i64 - self.lo_index[k];
+        }
+        self.flat(&c)
+    }
+
+    /// All offsets with Chebyshev norm <= r (excluding zero).
+    fn offsets(r: i64) -> Vec<[i64; D]> {
+        let side = (2 * r + 1) as usize;
+        let total = side.pow(D as u32);
+        let mut out = Vec::with_capacity(total);
+        for m in 0..total {
+            let mut rem = m;
+            let mut o = [0i64; D];
+            for k in 0..D {
+                o[k] = (rem % side) as i64 - r;
+                rem /= side;
+            }
+            if o.iter().any(|v| *v != 0) {
+                out.push(o);
+            }
+        }
+        out
+    }
+}
+
+const SOLID: u8 = 1;
+const GATE: u8 = 2;
+const FLUID: u8 = 4;
+const REACH: u8 = 8;
+
+/// Build particles for a scene of dimension D.
+pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
+    if scene.dimension != D {
+        return Err(SceneError::invalid(
+            "dimension",
+            format!("scene has dimension {}, solver built for {D}", scene.dimension),
+        ));
+    }
+    let l0 = scene.particle_spacing;
+    let layers_wall = scene.solver.wall_layers as i64;
+    let layers_all = layers_wall + scene.solver.dummy_layers as i64;
+    let (lo, hi) = crate::scene::validate_bounds(scene);
+    let pad = (layers_all as f64 + 1.0) * l0;
+    let lat_lo: Vec<f64> = lo.iter().map(|v| v - pad).collect();
+    let lat_hi: Vec<f64> = hi.iter().map(|v| v + pad).collect();
+    let lat = Lattice::<D>::new(&lat_lo, &lat_hi, l0);
+    if lat.len as u64 > scene.solver.max_particles.saturating_mul(8) {
+        return Err(SceneError::invalid(
+            "particle_spacing",
+            format!("the lattice would have {} points, over the limit", lat.len),
+        ));
+    }
+
+    // Walls-only bounding box: fluid cannot leave it through the flood fill.
+    let walls_only = Scene {
+        gates: Vec::new(),
+        fluid: Vec::new(),
+        inlet: None,
+        ..scene.clone()
+    };
+    let (wlo, whi) = if scene.walls.is_empty() {
+        (lo.clone(), hi.clone())
+    } else {
+        crate::scene::validate_bounds(&walls_only)
+    };
+
+    let mut flags = vec![0u8; lat.len];
+    let mut gate_of = vec![NO_GATE; lat.len];
+    for (idx, f) in flags.iter_mut().enumerate() {
+        let x = lat.point(&lat.coords(idx));
+        if scene.walls.iter().any(|s| in_solid(&x, s, l0)) {
+            *f |= SOLID;
+            continue;
+        }
+        if let Some(g) = scene.gates.iter().position(|g| in_box(&x, &g.min, &g.max, l0)) {
+            *f |= GATE;
+            gate_of[idx] = g as u16;
+            continue;
+        }
+        if scene
+            .fluid
+            .iter()
+            .any(|b| (0..D).all(|k| x[k] > b.min[k] && x[k] < b.max[k]))
+        {
+            *f |= FLUID;
+        }
+    }
+
+    // Flood fill of reachable space (gates open), inside the walls' bounding box.
+    let inside_walls =
+        |x: &SVector<f64, D>| (0..D).all(|k| x[k] >= wlo[k] - 1e-12 && x[k] <= whi[k] + 1e-12);
+    let mut queue = VecDeque::new();
+    for (idx, f) in flags.iter_mut().enumerate() {
+        if *f & FLUID != 0 {
+            *f |= REACH;
+            queue.push_back(idx);
+        }
+    }
+    if let Some(inlet) = &scene.inlet {
+        if let Some(idx) = lat.nearest(&to_vec::<D>(&inlet.position)) {
+            if flags[idx] & SOLID == 0 && flags[idx] & REACH == 0 {
+                flags[idx] |= REACH;
+                queue.push_back(idx);
+            }
+        }
+    }
+    let face_offsets: Vec<[i64; D]> = Lattice::<D>::offsets(1)
+        .into_iter()
+        .filter(|o| o.iter().map(|v| v.abs()).sum::<i64>() == 1)
+        .collect();
+    while let Some(idx) = queue.pop_front() {
+        let c = lat.coords(idx);
+        for o in &face_offsets {
+            let mut n = [0i64; D];
+            for k in 0..D {
+                n[k] = c[k] as i64 + o[k];
+            }
+            if let Some(j) = lat.flat(&n) {
+                if flags[j] & (SOLID | REACH) == 0 && inside_walls(&lat.point(&lat.coords(j))) {
+                    flags[j] |= REACH;
+                    queue.push_back(j);
+                }
+            }
+        }
+    }
+
+    // Candidates: solid or gate points within Chebyshev distance `layers_all` of
+    // reachable open space (a gate point does not count as open for its own layers).
+    let open = |f: u8| f & REACH != 0 && f & GATE == 0;
+    let open_for_walls = |f: u8| f & REACH != 0;
+    let offsets = Lattice::<D>::offsets(layers_all);
+    let mut particles = Particles::<D>::empty();
+    let mut walls: Vec<(SVector<f64, D>, u16)> = Vec::new();
+    let mut dummies: Vec<(SVector<f64, D>, u16)> = Vec::new();
+    for idx in 0..lat.len {
+        let f = flags[idx];
+        let is_gate = f & GATE != 0;
+        if f & SOLID == 0 && !is_gate {
+            continue;
+        }
+        let c = lat.coords(idx);
+        let mut best = f64::INFINITY;
+        for o in &offsets {
+            let mut n = [0i64; D];
+            for k in 0..D {
+                n[k] = c[k] as i64 + o[k];
+            }
+            if let Some(j) = lat.flat(&n) {
+                let fj = flags[j];
+                let reachable = if is_gate { open(fj) } else { open_for_walls(fj) };
+                if reachable {
+                    let d2: i64 = o.iter().map(|v| v * v).sum();
+                    best = best.min(d2 as f64);
+                }
+            }
+        }
+        let d = best.sqrt();
+        let x = lat.point(&c);
+        let gate = gate_of[idx];
+        if d <= layers_wall as f64 + 1e-9 {
+            walls.push((x, gate));
+        } else if d <= layers_all as f64 + 1e-9 {
+            dummies.push((x, gate));
+        }
+    }
+    for (x, g) in dummies.iter().chain(walls.iter()) {
+        particles.pos.push(*x);
+        particles.vel.push(SVector::zeros());
+        particles.pressure.push(0.0);
+        particles.id.push(particles.next_id);
+        particles.gate.push(*g);
+        particles.next_id += 1;
+    }
+    particles.n_dummy = dummies.len();
+    particles.n_wall = walls.len();
+    for idx in 0..lat.len {
+        if flags[idx] & FLUID != 0 {
+            particles.push_fluid(lat.point(&lat.coords(idx)), SVector::zeros());
+        }
+    }
+    if particles.n_fluid() == 0 && scene.inlet.is_none() {
+        return Err(SceneError::invalid(
+            "fluid",
+            "the fluid blocks hold no particle at this spacing (all inside walls or too thin)",
+        ));
+    }
+    if particles.len() as u64 > scene.solver.max_particles {
+        return Err(SceneError::invalid(
+            "particle_spacing",
+            format!(
+                "{} particles exceed solver.max_particles = {}",
+                particles.len(),
+                scene.solver.max_particles
+            ),
+        ));
+    }
+
+    // Tracers: the nearest fluid particle to each requested point.
+    let fs = particles.fluid_start();
+    let tracer_ids = scene
+        .observe
+        .tracers
+        .iter()
+        .filter_map(|t| {
+            let x = to_vec::<D>(t);
+            (fs..particles.len())
+                .min_by(|&a, &b| {
+                    let da = (particles.pos[a] - x).norm_squared();
+                    let db = (particles.pos[b] - x).norm_squared();
+                    da.total_cmp(&db)
+                })
+                .map(|i| particles.id[i])
+        })
+        .collect();
+
+    // Domain: the lattice box widened by half its extent upward and a quarter elsewhere.
+    let mut domain_lo = SVector::<f64, D>::zeros();
+    let mut domain_hi = SVector::<f64, D>::zeros();
+    for k in 0..D {
+        let ext = lat_hi[k] - lat_lo[k];
+        domain_lo[k] = lat_lo[k] - 0.25 * ext;
+        domain_hi[k] = lat_hi[k] + 0.25 * ext;
+    }
+    let up = scene
+        .gravity
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(k, _)| k)
+        .unwrap_or(D - 1);
+    domain_hi[up] += 0.25 * (lat_hi[up] - lat_lo[up]);
+
+    Ok(Built {
+        particles,
+        gate_open_times: scene.gates.iter().map(|g| g.open_time).collect(),
+        domain_lo,
+        domain_hi,
+        tracer_ids,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lflow_has_432_fluid_particles_and_layered_walls() {
+        let scene = Scene::builtin("lflow").expect("lflow parses");
+        let b = build::<2>(&scene).unwrap();
+        assert_eq!(b.particles.n_fluid(), 432);
+        assert!(b.particles.n_wall > 0 && b.particles.n_dummy > 0);
+        // The gate's particles exist and are walls next to the fluid.
+        assert!(b.particles.gate.iter().any(|g| *g == 0));
+        // No wall particle on the outside of the back wall (x < -0.1).
+        assert!(b.particles.pos.iter().all(|x| x[0] > -0.1));
+        // Every fluid particle has its nearest wall at least ~l0 away.
+        let l0 = scene.particle_spacing;
+        let fs = b.particles.fluid_start();
+        for i in fs..b.particles.len() {
+            for j in 0..fs {
+                let d = (b.particles.pos[i] - b.particles.pos[j]).norm();
+                assert!(d > 0.99 * l0, "fluid {i} too close to wall {j}: {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn floor_gets_exactly_four_layers_under_fluid() {
+        let scene = Scene::builtin("hydrostatic").unwrap();
+        let b = build::<2>(&scene).unwrap();
+        let l0 = scene.particle_spacing;
+        // Column at x = 0.18 under the fluid: layers at -0.5, -1.5, -2.5, -3.5 l0.
+        let mut ys: Vec<f64> = b.particles.pos[..b.particles.fluid_start()]
+            .iter()
+            .filter(|x| (x[0] - 0.186).abs() < 0.5 * l0 && x[1] < 0.0)
+            .map(|x| x[1] / l0)
+            .collect();
+        ys.sort_by(f64::total_cmp);
+        assert_eq!(ys.len(), 4, "{ys:?}");
+        assert!((ys[0] + 3.5).abs() < 1e-9 && (ys[3] + 0.5).abs() < 1e-9);
+    }
+}

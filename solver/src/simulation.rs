@@ -1,0 +1,301 @@
+//! The one API the command line, the FMU and the ROS 2 node use.
+//!
+//! [`Simulation`] hides the dimension (2D and 3D run the same generic solver) and
+//! checks every value that comes in from outside: a bad value is an
+//! [`SimError::InvalidValue`] naming the variable, and the state is unchanged.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::SimError;
+use crate::observe::Observables;
+use crate::rheology::Rheology;
+use crate::scene::Scene;
+use crate::solver::Solver;
+
+/// One particle as the outside world sees it (3 components; z = 0 in 2D).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ParticleState {
+    /// Stable id (survives re-sorting).
+    pub id: u32,
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+    /// Pa
+    pub pressure: f64,
+    /// Seed's unyielded flag (gdot < pi_c).
+    pub unyielded: bool,
+}
+
+enum Inner {
+    D2(Box<Solver<2>>),
+    D3(Box<Solver<3>>),
+}
+
+macro_rules! dispatch {
+    ($self:expr, $s:ident => $body:expr) => {
+        match &$self.inner {
+            Inner::D2($s) => $body,
+            Inner::D3($s) => $body,
+        }
+    };
+    (mut $self:expr, $s:ident => $body:expr) => {
+        match &mut $self.inner {
+            Inner::D2($s) => $body,
+            Inner::D3($s) => $body,
+        }
+    };
+}
+
+/// A running simulation of one scene.
+pub struct Simulation {
+    scene: Scene,
+    inner: Inner,
+}
+
+/// A saved state: restore it into a simulation of the same scene to roll back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    bytes: Vec<u8>,
+}
+
+const SNAPSHOT_MAGIC: &[u8; 8] = b"CMPSNAP1";
+
+impl Snapshot {
+    /// Serialized form (for fmi2SerializeFMUstate and files).
+    pub fn as_bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+
+    pub fn to_bytes(&self) -> Vec<u8> {
+        self.bytes.clone()
+    }
+
+    /// Checks the header; the payload is checked when restored.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Snapshot, SimError> {
+        if bytes.len() < 8 + 8 || &bytes[..8] != SNAPSHOT_MAGIC {
+            return Err(SimError::Snapshot("not a concrete-mps snapshot (bad header)".into()));
+        }
+        Ok(Snapshot {
+            bytes: bytes.to_vec(),
+        })
+    }
+}
+
+/// A fingerprint of the scene: a snapshot restores only into the same scene.
+fn scene_fingerprint(scene: &Scene) -> u64 {
+    // FNV-1a over the TOML text of the scene (stable across runs and processes).
+    let text = scene.to_toml();
+    let mut h: u64 = 0xcbf29ce484222325;
+    for b in text.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    h
+}
+
+fn check_finite(name: &str, v: f64) -> Result<(), SimError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(SimError::invalid(name, format!("must be a finite number, got {v}")))
+    }
+}
+
+impl Simulation {
+    /// Build the particles of a (validated) scene.
+    pub fn from_scene(scene: &Scene) -> Result<Simulation, SimError> {
+        scene.validate()?;
+        let inner = match scene.dimension {
+            2 => Inner::D2(Box::new(Solver::<2>::new(scene)?)),
+            3 => Inner::D3(Box::new(Solver::<3>::new(scene)?)),
+            d => {
+                return Err(SimError::Scene(crate::SceneError::invalid(
+                    "dimension",
+                    format!("must be 2 or 3, got {d}"),
+                )))
+            }
+        };
+        Ok(Simulation {
+            scene: scene.clone(),
+            inner,
+        })
+    }
+
+    /// The scene this simulation runs (with any rheology changes made since).
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    pub fn dimension(&self) -> usize {
+        self.scene.dimension
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        dispatch!(self, s => s.time())
+    }
+
+    /// One step of the adaptive (or fixed) size.
+    pub fn step(&mut self) -> Result<(), SimError> {
+        dispatch!(mut self, s => s.step(f64::INFINITY))
+    }
+
+    /// Advance to simulated time `t` exactly (sub-steps; the last one is shortened).
+    /// Returns the number of steps taken. A `t` at or before the current time does nothing.
+    pub fn advance_to(&mut self, t: f64) -> Result<usize, SimError> {
+        check_finite("time", t)?;
+        dispatch!(mut self, s => s.advance_to(t))
+    }
+
+    /// Advance by `dt` seconds of simulated time.
+    pub fn advance_by(&mut self, dt: f64) -> Result<usize, SimError> {
+        check_finite("step size", dt)?;
+        if dt < 0.0 {
+            return Err(SimError::invalid("step size", format!("must be >= 0, got {dt}")));
+        }
+        let t = self.time() + dt;
+        self.advance_to(t)
+    }
+
+    /// Volumetric pour rate (m3/s). In 2D it is spread over the scene's
+    /// `out_of_plane_width`. It overrides the scene's schedule from now on.
+    pub fn set_pour_rate(&mut self, m3_per_s: f64) -> Result<(), SimError> {
+        check_finite("pour_rate", m3_per_s)?;
+        if m3_per_s < 0.0 {
+            return Err(SimError::invalid("pour_rate", format!("must be >= 0 m3/s, got {m3_per_s}")));
+        }
+        dispatch!(mut self, s => s.set_pour_rate(m3_per_s))
+    }
+
+    /// Current pour rate (m3/s).
+    pub fn pour_rate(&self) -> f64 {
+        dispatch!(self, s => s.pour_rate())
+    }
+
+    /// Change yield stress (Pa) and plastic viscosity (Pa s); the next step uses them.
+    pub fn set_rheology(&mut self, yield_stress: f64, plastic_viscosity: f64) -> Result<(), SimError> {
+        check_finite("yield_stress", yield_stress)?;
+        check_finite("plastic_viscosity", plastic_viscosity)?;
+        if yield_stress < 0.0 {
+            return Err(SimError::invalid("yield_stress", format!("must be >= 0 Pa, got {yield_stress}")));
+        }
+        if plastic_viscosity <= 0.0 {
+            return Err(SimError::invalid(
+                "plastic_viscosity",
+                format!("must be > 0 Pa s, got {plastic_viscosity}"),
+            ));
+        }
+        self.scene.material.yield_stress = yield_stress;
+        self.scene.material.plastic_viscosity = plastic_viscosity;
+        let r = self.rheology();
+        dispatch!(mut self, s => s.set_rheology(r));
+        Ok(())
+    }
+
+    /// Change the bi-viscosity factor beta (0 < beta <= 1).
+    pub fn set_beta(&mut self, beta: f64) -> Result<(), SimError> {
+        check_finite("beta", beta)?;
+        if !(beta > 0.0 && beta <= 1.0) {
+            return Err(SimError::invalid("beta", format!("must lie in (0, 1], got {beta}")));
+        }
+        self.scene.material.beta = beta;
+        let r = self.rheology();
+        dispatch!(mut self, s => s.set_rheology(r));
+        Ok(())
+    }
+
+    /// Change the density (kg/m3); the next step uses it.
+    pub fn set_density(&mut self, density: f64) -> Result<(), SimError> {
+        check_finite("density", density)?;
+        if density <= 0.0 {
+            return Err(SimError::invalid("density", format!("must be > 0 kg/m3, got {density}")));
+        }
+        self.scene.material.density = density;
+        dispatch!(mut self, s => s.set_density(density));
+        Ok(())
+    }
+
+    /// The material law in force.
+    pub fn rheology(&self) -> Rheology {
+        let m = &self.scene.material;
+        Rheology {
+            model: m.model,
+            yield_stress: m.yield_stress,
+            plastic_viscosity: m.plastic_viscosity,
+            beta: m.beta,
+            papanastasiou_m: m.papanastasiou_m,
+            flow_index: m.flow_index,
+        }
+    }
+
+    /// Everything the CLI, the FMU and the node report.
+    pub fn observables(&self) -> Observables {
+        dispatch!(self, s => s.observables())
+    }
+
+    /// The fluid (concrete) particles.
+    pub fn fluid_particles(&self) -> Vec<ParticleState> {
+        let mut out = Vec::new();
+        self.fill_fluid_particles(&mut out);
+        out
+    }
+
+    /// The fluid particles into a reused buffer.
+    pub fn fill_fluid_particles(&self, out: &mut Vec<ParticleState>) {
+        dispatch!(self, s => s.fill_fluid(out))
+    }
+
+    /// Positions of the wall and dummy particles still present (gates removed once open).
+    pub fn wall_positions(&self) -> Vec<[f64; 3]> {
+        dispatch!(self, s => s.wall_positions())
+    }
+
+    /// Box (lo, hi) outside which a particle counts as escaped.
+    pub fn domain(&self) -> ([f64; 3], [f64; 3]) {
+        dispatch!(self, s => s.domain())
+    }
+
+    /// Positions of the tracer particles over time: (time, positions) rows.
+    pub fn tracer_paths(&self) -> &[(f64, Vec<[f64; 3]>)] {
+        dispatch!(self, s => s.tracer_paths())
+    }
+
+    /// Save the complete state.
+    pub fn snapshot(&self) -> Snapshot {
+        let payload = dispatch!(self, s => s.state_bytes());
+        let mut bytes = Vec::with_capacity(payload.len() + 16);
+        bytes.extend_from_slice(SNAPSHOT_MAGIC);
+        bytes.extend_from_slice(&scene_fingerprint(&self.scene_without_rheology()).to_le_bytes());
+        bytes.extend_from_slice(&payload);
+        Snapshot { bytes }
+    }
+
+    /// Restore a state saved from a simulation of the same scene. On error the
+    /// simulation is unchanged.
+    pub fn restore(&mut self, snap: &Snapshot) -> Result<(), SimError> {
+        let b = &snap.bytes;
+        if b.len() < 16 || &b[..8] != SNAPSHOT_MAGIC {
+            return Err(SimError::Snapshot("bad header".into()));
+        }
+        let mut fp = [0u8; 8];
+        fp.copy_from_slice(&b[8..16]);
+        if u64::from_le_bytes(fp) != scene_fingerprint(&self.scene_without_rheology()) {
+            return Err(SimError::Snapshot(
+                "the snapshot belongs to another scene (geometry, spacing or settings differ)".into(),
+            ));
+        }
+        let material = dispatch!(mut self, s => s.restore_state_bytes(&b[16..]))?;
+        self.scene.material = material;
+        Ok(())
+    }
+
+    /// The scene with its material reset, so a snapshot taken before a rheology
+    /// change still restores (the material travels inside the snapshot).
+    fn scene_without_rheology(&self) -> Scene {
+        let mut s = self.scene.clone();
+        s.material.yield_stress = 0.0;
+        s.material.plastic_viscosity = 1.0;
+        s.material.density = 1.0;
+        s.material.beta = 0.02;
+        s
+    }
+}

@@ -1,0 +1,710 @@
+//! The MPS step pipeline for dimension D (the seed's flow chart, physics.md 1):
+//! viscous prediction (implicit) -> number density -> PPE -> correction ->
+//! collision guard -> observers. One neighbour list per step serves every operator.
+
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+use crate::error::SimError;
+use crate::inlet::Inlet;
+use crate::kernel::Kernel;
+use crate::linalg::Cg;
+use crate::neighbors::{build_list, sort_by_cell, Grid, GroupCells, NeighborList};
+use crate::observe::{Clusters, Observables, Observer};
+use crate::par;
+use crate::particles::{Particles, NO_GATE};
+use crate::pressure::{self, PpeParams};
+use crate::rheology::Rheology;
+use crate::scene::{Material, ObserveSpec, Scene, SolverSpec, TimeControl};
+use crate::setup;
+use crate::viscosity;
+
+/// Wall-clock split of the last step's phases (s), for benchmarks.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PhaseTimes {
+    pub neighbors: f64,
+    pub viscosity: f64,
+    pub ppe_assembly_and_solve: f64,
+    pub rest: f64,
+}
+
+/// Everything that a snapshot must hold (the rest is derived from the scene).
+#[derive(Serialize, Deserialize)]
+struct State<const D: usize> {
+    particles: Particles<D>,
+    time: f64,
+    steps: u64,
+    dt: f64,
+    gate_open: Vec<bool>,
+    inlet: Option<Inlet<D>>,
+    observer: Observer,
+    escaped: usize,
+    material: Material,
+    obs: Observables,
+}
+
+pub struct Solver<const D: usize> {
+    kernel: Kernel,
+    material: Material,
+    rheology: Rheology,
+    gravity: SVector<f64, D>,
+    time_ctl: TimeControl,
+    spec: SolverSpec,
+    observe_spec: ObserveSpec,
+    particle_volume: f64,
+    surface_threshold: f64,
+    domain_lo: SVector<f64, D>,
+    domain_hi: SVector<f64, D>,
+    tracer_ids: Vec<u32>,
+
+    p: Particles<D>,
+    time: f64,
+    steps: u64,
+    dt: f64,
+    gate_times: Vec<f64>,
+    gate_open: Vec<bool>,
+    inlet: Option<Inlet<D>>,
+    observer: Observer,
+    escaped: usize,
+    obs: Observables,
+
+    grid: Grid<D>,
+    cells: GroupCells,
+    walls_sorted: bool,
+    nbr: NeighborList,
+    x_star: Vec<SVector<f64, D>>,
+    u_star: Vec<SVector<f64, D>>,
+    grad: Vec<SVector<f64, D>>,
+    n_star: Vec<f64>,
+    surface: Vec<bool>,
+    gdot_raw: Vec<f64>,
+    visc_cg: Cg,
+    ppe_cg: Cg,
+    pub phase_times: PhaseTimes,
+}
+
+fn vec_of<const D: usize>(v: &[f64]) -> SVector<f64, D> {
+    SVector::<f64, D>::from_fn(|k, _| v.get(k).copied().unwrap_or(0.0))
+}
+
+fn to3<const D: usize>(v: &SVector<f64, D>) -> [f64; 3] {
+    let mut o = [0.0; 3];
+    for k in 0..D.min(3) {
+        o[k] = v[k];
+    }
+    o
+}
+
+fn rheology_of(m: &Material) -> Rheology {
+    Rheology {
+        model: m.model,
+        yield_stress: m.yield_stress,
+        plastic_viscosity: m.plastic_viscosity,
+        beta: m.beta,
+        papanastasiou_m: m.papanastasiou_m,
+        flow_index: m.flow_index,
+    }
+}
+
+impl<const D: usize> Solver<D> {
+    pub fn new(scene: &Scene) -> Result<Self, SimError> {
+        let built = setup::build::<D>(scene)?;
+        let l0 = scene.particle_spacing;
+        let kernel = Kernel::new(
+            D,
+            l0,
+            scene.solver.re_number_density,
+            scene.solver.re_laplacian,
+        );
+        let cell = kernel.re_n.max(kernel.re_l) + 0.6 * l0;
+        let grid = Grid::new(built.domain_lo, built.domain_hi, cell);
+        let particle_volume = scene.particle_volume();
+        let inlet = scene
+            .inlet
+            .as_ref()
+            .map(|s| Inlet::new(s, l0, particle_volume));
+        let mut solver = Solver {
+            kernel,
+            material: scene.material.clone(),
+            rheology: rheology_of(&scene.material),
+            gravity: vec_of(&scene.gravity),
+            time_ctl: scene.time.clone(),
+            spec: scene.solver.clone(),
+            observe_spec: scene.observe.clone(),
+            particle_volume,
+            surface_threshold: scene.surface_threshold(),
+            domain_lo: built.domain_lo,
+            domain_hi: built.domain_hi,
+            tracer_ids: built.tracer_ids,
+            p: built.particles,
+            time: 0.0,
+            steps: 0,
+            dt: 0.0,
+            gate_open: vec![false; built.gate_open_times.len()],
+            gate_times: built.gate_open_times,
+            inlet,
+            observer: Observer::new(scene.observe.arrival_distances.len()),
+            escaped: 0,
+            obs: Observables::default(),
+            grid,
+            cells: GroupCells::default(),
+            walls_sorted: false,
+            nbr: NeighborList::default(),
+            x_star: Vec::new(),
+            u_star: Vec::new(),
+            grad: Vec::new(),
+            n_star: Vec::new(),
+            surface: Vec::new(),
+            gdot_raw: Vec::new(),
+            visc_cg: Cg::default(),
+            ppe_cg: Cg::default(),
+            phase_times: PhaseTimes::default(),
+        };
+        solver.open_due_gates();
+        solver.prepare_neighbors(0.0);
+        solver.update_rheology_fields();
+        solver.observe();
+        solver.record_tracers();
+        Ok(solver)
+    }
+
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    pub fn kernel(&self) -> &Kernel {
+        &self.kernel
+    }
+
+    pub fn particles(&self) -> &Particles<D> {
+        &self.p
+    }
+
+    pub fn set_rheology(&mut self, r: Rheology) {
+        self.rheology = r;
+        self.material.yield_stress = r.yield_stress;
+        self.material.plastic_viscosity = r.plastic_viscosity;
+        self.material.beta = r.beta;
+    }
+
+    pub fn set_density(&mut self, rho: f64) {
+        self.material.density = rho;
+    }
+
+    pub fn set_pour_rate(&mut self, q: f64) -> Result<(), SimError> {
+        match &mut self.inlet {
+            Some(inlet) => {
+                inlet.override_rate = Some(q);
+                Ok(())
+            }
+            None if q == 0.0 => Ok(()),
+            None => Err(SimError::invalid(
+                "pour_rate",
+                "this scene has no inlet ([inlet] in the scene file); only 0 is accepted",
+            )),
+        }
+    }
+
+    pub fn pour_rate(&self) -> f64 {
+        self.inlet.as_ref().map(|i| i.rate(self.time)).unwrap_or(0.0)
+    }
+
+    /// Time step the adaptive rule (or the scene's fixed dt) asks for now.
+    fn natural_dt(&self) -> f64 {
+        if let Some(dt) = self.time_ctl.dt {
+            return dt;
+        }
+        let fs = self.p.fluid_start();
+        let vmax = par::max(self.p.n_fluid(), |f| self.p.vel[fs + f].norm());
+        let inflow = self
+            .inlet
+            .as_ref()
+            .map(|i| i.inflow_speed(i.rate(self.time), self.kernel.l0))
+            .unwrap_or(0.0);
+        let v = vmax.max(inflow);
+        let dt = if v > 0.0 {
+            self.time_ctl.courant * self.kernel.l0 / v
+        } else {
+            self.time_ctl.max_dt
+        };
+        dt.min(self.time_ctl.max_dt)
+    }
+
+    /// Advance to time t (the last step shortened to land on it).
+    pub fn advance_to(&mut self, t: f64) -> Result<usize, SimError> {
+        let mut n = 0;
+        // Steps shorter than this are merged into the previous one.
+        let eps = 1e-12 * t.abs().max(1.0);
+        while self.time < t - eps {
+            let remaining = t - self.time;
+            let natural = self.natural_dt();
+            // Avoid a sliver: split the last two steps evenly.
+            let limit = if remaining > natural && remaining < 1.5 * natural {
+                0.5 * remaining
+            } else {
+                remaining
+            };
+            self.step(limit)?;
+            n += 1;
+        }
+        if (self.time - t).abs() <= eps {
+            self.time = t;
+            self.obs.time_s = t;
+        }
+        Ok(n)
+    }
+
+    fn open_due_gates(&mut self) -> bool {
+        let mut changed = false;
+        for g in 0..self.gate_times.len() {
+            if !self.gate_open[g] && self.gate_times[g] <= self.time {
+                self.gate_open[g] = true;
+                changed = true;
+            }
+        }
+        if changed {
+            let open = self.gate_open.clone();
+            let gate = self.p.gate.clone();
+            self.p.retain(|i| gate[i] == NO_GATE || !open[gate[i] as usize]);
+            self.walls_sorted = false;
+        }
+        changed
+    }
+
+    /// Remove escaped fluid, sort by cell and build the neighbour list at the current positions.
+    fn prepare_neighbors(&mut self, dt: f64) {
+        let fs = self.p.fluid_start();
+        let grid = &self.grid;
+        let outside: Vec<bool> = self.p.pos[fs..]
+            .iter()
+            .map(|x| !grid.contains(x) || !x.iter().all(|v| v.is_finite()))
+            .collect();
+        let n_out = outside.iter().filter(|o| **o).count();
+        if n_out > 0 {
+            self.escaped += n_out;
+            self.p.retain(|i| i < fs || !outside[i - fs]);
+        }
+        if !self.walls_sorted {
+            let nd = self.p.n_dummy;
+            let fs = self.p.fluid_start();
+            let (perm_d, dummy) = sort_by_cell(&self.grid, &self.p.pos[..nd], 0);
+            let (perm_w, wall) = sort_by_cell(&self.grid, &self.p.pos[nd..fs], nd);
+            permute_range(&mut self.p, 0, &perm_d);
+            permute_range(&mut self.p, nd, &perm_w);
+            self.cells.dummy = dummy;
+            self.cells.wall = wall;
+            self.walls_sorted = true;
+        }
+        let fs = self.p.fluid_start();
+        let (perm, fluid) = sort_by_cell(&self.grid, &self.p.pos[fs..], fs);
+        self.p.permute_fluid(&perm);
+        self.cells.fluid = fluid;
+        let fs = self.p.fluid_start();
+        let vmax = par::max(self.p.n_fluid(), |f| self.p.vel[fs + f].norm());
+        let l0 = self.kernel.l0;
+        let skin = (0.5 * l0).max(2.0 * dt * (vmax + self.gravity.norm() * dt));
+        let cutoff = (self.kernel.re_n.max(self.kernel.re_l) + skin).min(self.grid.cell);
+        self.nbr = build_list(&self.grid, &self.cells, &self.p, &self.p.pos, cutoff);
+    }
+
+    fn update_rheology_fields(&mut self) {
+        let nf = self.p.n_fluid();
+        viscosity::shear_rates(&self.kernel, &self.p, &self.nbr, &mut self.gdot_raw);
+        let mut gdot = std::mem::take(&mut self.p.derived.shear_rate);
+        if self.spec.smooth_strain_rate {
+            viscosity::smooth(&self.kernel, &self.p, &self.nbr, &self.gdot_raw, &mut gdot);
+        } else {
+            gdot.clear();
+            gdot.extend_from_slice(&self.gdot_raw);
+        }
+        let r = self.rheology;
+        let d = &mut self.p.derived;
+        d.viscosity.resize(nf, 0.0);
+        d.unyielded.resize(nf, false);
+        par::fill(&mut d.viscosity, |f| r.effective_viscosity(gdot[f]));
+        par::fill(&mut d.unyielded, |f| r.is_unyielded(gdot[f]));
+        d.shear_rate = gdot;
+    }
+
+    /// One step of at most `limit` seconds.
+    pub fn step(&mut self, limit: f64) -> Result<(), SimError> {
+        let t0 = std::time::Instant::now();
+        self.open_due_gates();
+        let natural = self.natural_dt();
+        let dt = natural.min(limit);
+        if !(dt > 0.0) || !dt.is_finite() {
+            return Err(SimError::Diverged {
+                time: self.time,
+                reason: format!("time step is {dt}"),
+            });
+        }
+        self.prepare_neighbors(dt);
+        let t1 = std::time::Instant::now();
+
+        let fs = self.p.fluid_start();
+        let nf = self.p.n_fluid();
+        let rho = self.material.density;
+        let l0 = self.kernel.l0;
+
+        // 1. rheology and implicit viscous prediction
+        self.update_rheology_fields();
+        let visc_stats = viscosity::implicit_predict(
+            &self.kernel,
+            &self.p,
+            &self.nbr,
+            &self.p.derived.viscosity,
+            rho,
+            dt,
+            &self.gravity,
+            self.spec.viscosity_tolerance,
+            &mut self.visc_cg,
+            &mut self.u_star,
+        );
+        let t2 = std::time::Instant::now();
+
+        // 2. predicted positions
+        self.x_star.clear();
+        self.x_star.extend_from_slice(&self.p.pos);
+        for f in 0..nf {
+            self.x_star[fs + f] += self.u_star[f] * dt;
+        }
+
+        // 3. number density and PPE at x*
+        pressure::number_density(&self.kernel, &self.p, &self.nbr, &self.x_star, &mut self.n_star);
+        let prm = PpeParams {
+            density: rho,
+            dt,
+            dt_ref: natural,
+            gamma: self.spec.gamma,
+            alpha: self.spec.compressibility,
+            source: self.spec.ppe_source,
+            surface_threshold: self.surface_threshold,
+            tol: self.spec.ppe_tolerance,
+            max_iter: 5000,
+        };
+        let ppe_stats = pressure::solve(
+            &self.kernel,
+            &mut self.p,
+            &self.nbr,
+            &self.x_star,
+            &self.u_star,
+            &self.n_star,
+            &mut self.surface,
+            &prm,
+            &mut self.ppe_cg,
+        );
+        let t3 = std::time::Instant::now();
+
+        // 4. correction
+        pressure::gradient(&self.kernel, &self.p, &self.nbr, &self.x_star, &mut self.grad);
+        let backup_pos: Vec<SVector<f64, D>> = self.p.pos[fs..].to_vec();
+        let backup_vel: Vec<SVector<f64, D>> = self.p.vel[fs..].to_vec();
+        for f in 0..nf {
+            let du = -self.grad[f] * (dt / rho);
+            self.p.vel[fs + f] = self.u_star[f] + du;
+            self.p.pos[fs + f] = self.x_star[fs + f] + du * dt;
+        }
+
+        // 5. collision guard
+        self.collide(dt);
+
+        // 6. divergence check: refuse the step, keep the previous state
+        let bad = (fs..self.p.len())
+            .any(|i| !self.p.vel[i].iter().chain(self.p.pos[i].iter()).all(|v| v.is_finite()));
+        if bad {
+            self.p.pos[fs..].copy_from_slice(&backup_pos);
+            self.p.vel[fs..].copy_from_slice(&backup_vel);
+            return Err(SimError::Diverged {
+                time: self.time,
+                reason: "a particle position or velocity became non-finite".into(),
+            });
+        }
+
+        self.time += dt;
+        self.steps += 1;
+        self.dt = dt;
+
+        // 7. inlet
+        if self.inlet.is_some() {
+            self.emit(dt);
+        }
+        self.obs.ppe_iterations = ppe_stats.iterations;
+        self.obs.ppe_converged = ppe_stats.converged;
+        self.obs.viscosity_iterations = visc_stats.iterations;
+        self.observe();
+        self.record_tracers();
+        let t4 = std::time::Instant::now();
+        self.phase_times = PhaseTimes {
+            neighbors: (t1 - t0).as_secs_f64(),
+            viscosity: (t2 - t1).as_secs_f64(),
+            ppe_assembly_and_solve: (t3 - t2).as_secs_f64(),
+            rest: (t4 - t3).as_secs_f64(),
+        };
+        Ok(())
+    }
+
+    /// Collision guard of MPS-Basic: particles closer than `collision_distance l0`
+    /// and approaching exchange an impulse with restitution e (walls: infinite mass).
+    fn collide(&mut self, dt: f64) {
+        let fs = self.p.fluid_start();
+        let nf = self.p.n_fluid();
+        let first = self.p.n_dummy;
+        let dc = self.spec.collision_distance * self.kernel.l0;
+        let e = self.spec.restitution;
+        let p = &self.p;
+        let nbr = &self.nbr;
+        let mut dv = vec![SVector::<f64, D>::zeros(); nf];
+        par::fill(&mut dv, |f| {
+            let i = fs + f;
+            let mut acc = SVector::<f64, D>::zeros();
+            for &j in nbr.of(i) {
+                let j = j as usize;
+                if j < first {
+                    continue;
+                }
+                let d = p.pos[j] - p.pos[i];
+                let r = d.norm();
+                if r >= dc || r == 0.0 {
+                    continue;
+                }
+                let n = d / r;
+                let vj = if j >= fs { p.vel[j] } else { SVector::zeros() };
+                let approach = (p.vel[i] - vj).dot(&n);
+                if approach > 0.0 {
+                    let share = if j >= fs { 0.5 } else { 1.0 };
+                    acc -= n * ((1.0 + e) * share * approach);
+                }
+            }
+            acc
+        });
+        for f in 0..nf {
+            if dv[f] != SVector::<f64, D>::zeros() {
+                self.p.vel[fs + f] += dv[f];
+                self.p.pos[fs + f] += dv[f] * dt;
+            }
+        }
+    }
+
+    fn emit(&mut self, dt: f64) {
+        let l0 = self.kernel.l0;
+        let fs = self.p.fluid_start();
+        let pos = &self.p.pos[fs..];
+        let min2 = (0.9 * l0) * (0.9 * l0);
+        let occupied = |x: &SVector<f64, D>| pos.iter().any(|y| (y - x).norm_squared() < min2);
+        let t = self.time;
+        let new = match &mut self.inlet {
+            Some(inlet) => inlet.advance(t, dt, l0, occupied),
+            None => Vec::new(),
+        };
+        for (x, v) in new {
+            self.p.push_fluid(x, v);
+        }
+    }
+
+    fn observe(&mut self) {
+        let fs = self.p.fluid_start();
+        let nf = self.p.n_fluid();
+        let l0 = self.kernel.l0;
+        let rho = self.material.density;
+        let axis = self.observe_spec.axis;
+        let ke = 0.5 * rho * self.particle_volume * par::sum(nf, |f| self.p.vel[fs + f].norm_squared());
+        let vmax = par::max(nf, |f| self.p.vel[fs + f].norm());
+        // Main body: largest cluster of fluid particles linked closer than 1.5 l0
+        // (neighbour list is from the start of the step; new particles are ignored).
+        let listed = self.nbr.offsets.len().saturating_sub(1) + self.nbr.first;
+        let limit = listed.min(self.p.len());
+        let mut front = 0.0;
+        if nf > 0 {
+            let mut cl = Clusters::new(nf);
+            let link2 = (1.5 * l0) * (1.5 * l0);
+            for i in fs..limit {
+                for &j in self.nbr.of(i) {
+                    let j = j as usize;
+                    if j > i && j < limit && (self.p.pos[j] - self.p.pos[i]).norm_squared() < link2 {
+                        cl.union((i - fs) as u32, (j - fs) as u32);
+                    }
+                }
+            }
+            if let Some(root) = cl.largest() {
+                let mut best = f64::NEG_INFINITY;
+                for f in 0..nf {
+                    if cl.find(f as u32) == root {
+                        best = best.max(self.p.pos[fs + f][axis]);
+                    }
+                }
+                front = (best + 0.5 * l0 - self.observe_spec.origin).max(0.0);
+            }
+        }
+        let (flow, vel) = self
+            .observer
+            .update_front(self.time, front, &self.observe_spec.arrival_distances);
+        let unyielded = &self.p.derived.unyielded;
+        let n_un = unyielded.iter().filter(|u| **u).count();
+        let frac = if unyielded.is_empty() {
+            0.0
+        } else {
+            n_un as f64 / unyielded.len() as f64
+        };
+        let stopped = self.rheology.has_yield_stress()
+            && self.observer.update_stop(
+                self.time,
+                frac,
+                self.time_ctl.stop_fraction,
+                self.time_ctl.stop_min_time,
+            );
+        let inlet = self.inlet.as_ref();
+        self.obs = Observables {
+            time_s: self.time,
+            steps: self.steps,
+            dt_s: self.dt,
+            flow_distance_m: flow,
+            front_position_m: front,
+            front_velocity_m_s: vel,
+            unyielded_fraction: frac,
+            kinetic_energy_j: ke,
+            max_speed_m_s: vmax,
+            particle_count: nf,
+            escaped_particles: self.escaped,
+            poured_volume_m3: inlet.map(|i| i.poured_volume(l0)).unwrap_or(0.0),
+            fluid_volume_m3: nf as f64 * self.particle_volume,
+            stopped,
+            stop_time_s: self.observer.stop_time,
+            inlet_blocked: inlet.map(|i| i.blocked).unwrap_or(false),
+            ppe_iterations: self.obs.ppe_iterations,
+            viscosity_iterations: self.obs.viscosity_iterations,
+            ppe_converged: self.obs.ppe_converged,
+        };
+    }
+
+    fn record_tracers(&mut self) {
+        if self.tracer_ids.is_empty() || !self.observer.tracer_due(self.time) {
+            return;
+        }
+        let fs = self.p.fluid_start();
+        let pos: Vec<[f64; 3]> = self
+            .tracer_ids
+            .iter()
+            .map(|id| {
+                (fs..self.p.len())
+                    .find(|&i| self.p.id[i] == *id)
+                    .map(|i| to3(&self.p.pos[i]))
+                    .unwrap_or([f64::NAN; 3])
+            })
+            .collect();
+        self.observer.push_tracers(self.time, pos);
+    }
+
+    pub fn observables(&self) -> Observables {
+        self.obs
+    }
+
+    /// Arrival times of the scene's `observe.arrival_distances`.
+    pub fn arrivals(&self) -> &[Option<f64>] {
+        &self.observer.arrivals
+    }
+
+    pub fn fill_fluid(&self, out: &mut Vec<crate::ParticleState>) {
+        let fs = self.p.fluid_start();
+        out.clear();
+        let un = &self.p.derived.unyielded;
+        for f in 0..self.p.n_fluid() {
+            let i = fs + f;
+            out.push(crate::ParticleState {
+                id: self.p.id[i],
+                position: to3(&self.p.pos[i]),
+                velocity: to3(&self.p.vel[i]),
+                pressure: self.p.pressure[i],
+                unyielded: un.get(f).copied().unwrap_or(false),
+            });
+        }
+    }
+
+    pub fn wall_positions(&self) -> Vec<[f64; 3]> {
+        self.p.pos[..self.p.fluid_start()].iter().map(to3).collect()
+    }
+
+    pub fn domain(&self) -> ([f64; 3], [f64; 3]) {
+        (to3(&self.domain_lo), to3(&self.domain_hi))
+    }
+
+    pub fn tracer_paths(&self) -> &[(f64, Vec<[f64; 3]>)] {
+        &self.observer.tracer_paths
+    }
+
+    pub fn state_bytes(&self) -> Vec<u8> {
+        let st = StateRef {
+            particles: &self.p,
+            time: self.time,
+            steps: self.steps,
+            dt: self.dt,
+            gate_open: &self.gate_open,
+            inlet: &self.inlet,
+            observer: &self.observer,
+            escaped: self.escaped,
+            material: &self.material,
+            obs: &self.obs,
+        };
+        bincode::serialize(&st).unwrap_or_default()
+    }
+
+    pub fn restore_state_bytes(&mut self, bytes: &[u8]) -> Result<Material, SimError> {
+        let st: State<D> = bincode::DefaultOptions::new()
+            .with_fixint_encoding()
+            .allow_trailing_bytes()
+            .with_limit(1 << 34)
+            .deserialize(bytes)
+            .map_err(|e| SimError::Snapshot(format!("payload does not decode: {e}")))?;
+        if st.gate_open.len() != self.gate_times.len() || st.particles.pos.len() != st.particles.vel.len() {
+            return Err(SimError::Snapshot("payload does not match this scene".into()));
+        }
+        self.p = st.particles;
+        self.time = st.time;
+        self.steps = st.steps;
+        self.dt = st.dt;
+        self.gate_open = st.gate_open;
+        self.inlet = st.inlet;
+        self.observer = st.observer;
+        self.escaped = st.escaped;
+        self.rheology = rheology_of(&st.material);
+        self.material = st.material.clone();
+        self.obs = st.obs;
+        self.walls_sorted = false;
+        self.prepare_neighbors(0.0);
+        self.update_rheology_fields();
+        Ok(st.material)
+    }
+}
+
+use bincode::Options;
+
+/// Borrowing twin of `State` for serialization without copies.
+#[derive(Serialize)]
+struct StateRef<'a, const D: usize> {
+    particles: &'a Particles<D>,
+    time: f64,
+    steps: u64,
+    dt: f64,
+    gate_open: &'a Vec<bool>,
+    inlet: &'a Option<Inlet<D>>,
+    observer: &'a Observer,
+    escaped: usize,
+    material: &'a Material,
+    obs: &'a Observables,
+}
+
+fn permute_range<const D: usize>(p: &mut Particles<D>, base: usize, perm: &[u32]) {
+    let n = perm.len();
+    let old_pos: Vec<_> = p.pos[base..base + n].to_vec();
+    let old_vel: Vec<_> = p.vel[base..base + n].to_vec();
+    let old_p: Vec<_> = p.pressure[base..base + n].to_vec();
+    let old_id: Vec<_> = p.id[base..base + n].to_vec();
+    let old_gate: Vec<_> = p.gate[base..base + n].to_vec();
+    for (k, &src) in perm.iter().enumerate() {
+        let s = src as usize;
+        p.pos[base + k] = old_pos[s];
+        p.vel[base + k] = old_vel[s];
+        p.pressure[base + k] = old_p[s];
+        p.id[base + k] = old_id[s];
+        p.gate[base + k] = old_gate[s];
+    }
+}

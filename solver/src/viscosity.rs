@@ -1,0 +1,131 @@
+//! The viscous step: strain rate, effective viscosity, and the implicit solve.
+//!
+//! Strain rate `D = (grad u + grad u^T)/2` from the MPS gradient of velocity
+//! (Koshizuka & Oka 1996, eq. 4, without the minimum), `gdot = sqrt(2 D:D)`
+//! (physics.md 2). The viscous term `div(eta grad u)` uses the MPS Laplacian
+//! with the harmonic mean `eta_ij = 2 eta_i eta_j / (eta_i + eta_j)`, treated
+//! implicitly: `u* - dt/rho L_eta(u*) = u + dt g`, a symmetric positive definite
+//! system (one per component) solved by conjugate gradients, so the stiff plug
+//! viscosity eta_0 = eta (1 + 1/beta) of the seed's bi-viscosity law needs no
+//! time-step cut. Wall and dummy particles are fixed (no-slip, u = 0).
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::kernel::{weight, Kernel};
+use crate::linalg::{Cg, Csr, SolveStats};
+use crate::neighbors::NeighborList;
+use crate::par;
+use crate::particles::Particles;
+
+/// Equivalent shear rate of every fluid particle (indexed from 0 = first fluid).
+pub fn shear_rates<const D: usize>(k: &Kernel, p: &Particles<D>, nbr: &NeighborList, out: &mut Vec<f64>) {
+    let fs = p.fluid_start();
+    let nf = p.n_fluid();
+    out.resize(nf, 0.0);
+    let coef = k.gradient_coefficient();
+    par::fill(out, |f| {
+        let i = fs + f;
+        let xi = p.pos[i];
+        let ui = p.vel[i];
+        let mut g = SMatrix::<f64, D, D>::zeros();
+        for &j in nbr.of(i) {
+            let j = j as usize;
+            let d = p.pos[j] - xi;
+            let r2 = d.norm_squared();
+            let w = weight(r2.sqrt(), k.re_n);
+            if w == 0.0 {
+                continue;
+            }
+            let du = if j >= fs { p.vel[j] - ui } else { -ui };
+            g += du * d.transpose() * (w / r2);
+        }
+        g *= coef;
+        let dmat = (g + g.transpose()) * 0.5;
+        (2.0 * dmat.norm_squared()).sqrt()
+    });
+}
+
+/// Shepard-smoothed shear rate over fluid neighbours within re_n (reduces the
+/// particle noise that keeps a plug above the yield threshold, physics.md 5).
+pub fn smooth<const D: usize>(k: &Kernel, p: &Particles<D>, nbr: &NeighborList, raw: &[f64], out: &mut Vec<f64>) {
+    let fs = p.fluid_start();
+    out.resize(raw.len(), 0.0);
+    par::fill(out, |f| {
+        let i = fs + f;
+        let mut num = raw[f];
+        let mut den = 1.0;
+        for &j in nbr.of(i) {
+            let j = j as usize;
+            if j < fs {
+                continue;
+            }
+            let w = weight((p.pos[j] - p.pos[i]).norm(), k.re_n);
+            num += w * raw[j - fs];
+            den += w;
+        }
+        num / den
+    });
+}
+
+/// Implicit viscous prediction. `u_star[f]` (fluid-indexed) receives u*.
+#[allow(clippy::too_many_arguments)]
+pub fn implicit_predict<const D: usize>(
+    k: &Kernel,
+    p: &Particles<D>,
+    nbr: &NeighborList,
+    eta: &[f64],
+    density: f64,
+    dt: f64,
+    gravity: &SVector<f64, D>,
+    tol: f64,
+    cg: &mut Cg,
+    u_star: &mut Vec<SVector<f64, D>>,
+) -> SolveStats {
+    let fs = p.fluid_start();
+    let nf = p.n_fluid();
+    let c = dt / density * k.laplacian_coefficient();
+    let mat = Csr::assemble(nf, |f, entries| {
+        let i = fs + f;
+        let xi = p.pos[i];
+        let mut diag = 1.0;
+        for &j in nbr.of(i) {
+            let j = j as usize;
+            let w = weight((p.pos[j] - xi).norm(), k.re_l);
+            if w == 0.0 {
+                continue;
+            }
+            let eta_ij = if j >= fs {
+                let (a, b) = (eta[f], eta[j - fs]);
+                2.0 * a * b / (a + b)
+            } else {
+                eta[f]
+            };
+            let v = c * eta_ij * w;
+            diag += v;
+            if j >= fs {
+                entries.push(((j - fs) as u32, -v));
+            }
+        }
+        diag
+    });
+    u_star.resize(nf, SVector::zeros());
+    let mut stats = SolveStats {
+        converged: true,
+        ..Default::default()
+    };
+    let mut b = vec![0.0; nf];
+    let mut x = vec![0.0; nf];
+    for comp in 0..D {
+        par::fill(&mut b, |f| p.vel[fs + f][comp] + dt * gravity[comp]);
+        // warm start from the explicit prediction
+        x.copy_from_slice(&b);
+        let s = cg.solve(&mat, &b, &mut x, tol, 2000);
+        stats.iterations += s.iterations;
+        stats.relative_residual = stats.relative_residual.max(s.relative_residual);
+        stats.converged &= s.converged;
+        for f in 0..nf {
+            u_star[f][comp] = x[f];
+        }
+    }
+    stats
+}
