@@ -59,7 +59,9 @@ impl<const D: usize> Inlet<D> {
         let center = SVector::<f64, D>::from_fn(|k, _| spec.position[k]);
         let direction = SVector::<f64, D>::from_fn(|k, _| spec.direction[k]).normalize();
         let m = ((spec.width / l0).floor() as usize).max(1);
-        let offs: Vec<f64> = (0..m).map(|k| (k as f64 - (m as f64 - 1.0) / 2.0) * l0).collect();
+        let offs: Vec<f64> = (0..m)
+            .map(|k| (k as f64 - (m as f64 - 1.0) / 2.0) * l0)
+            .collect();
         let perp = perpendiculars(&direction);
         let mut sites = Vec::new();
         if D == 2 {
@@ -138,7 +140,12 @@ impl<const D: usize> Inlet<D> {
                 .sites
                 .iter()
                 .map(|s| s + shift)
-                .filter(|x| !occupied(x) && out.iter().all(|(y, _): &(SVector<f64, D>, _)| (y - x).norm() > 0.9 * l0))
+                .filter(|x| {
+                    !occupied(x)
+                        && out
+                            .iter()
+                            .all(|(y, _): &(SVector<f64, D>, _)| (y - x).norm() > 0.9 * l0)
+                })
                 .collect();
             if free.is_empty() {
                 self.blocked = true;

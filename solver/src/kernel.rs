@@ -97,7 +97,10 @@ mod tests {
         for (d, re, n0, lambda) in table {
             let (a, b) = lattice_constants(d, 1.0, re);
             assert!((a - n0).abs() < 5e-4, "n0 d={d} re={re}: {a} vs {n0}");
-            assert!((b - lambda).abs() < 5e-4, "lambda d={d} re={re}: {b} vs {lambda}");
+            assert!(
+                (b - lambda).abs() < 5e-4,
+                "lambda d={d} re={re}: {b} vs {lambda}"
+            );
         }
     }
 

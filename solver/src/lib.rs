@@ -17,11 +17,15 @@
 //! println!("L-flow after 2 s: {:.3} m", sim.observables().flow_distance_m);
 //! ```
 
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod error;
+pub mod inlet;
 pub mod kernel;
 pub mod linalg;
 pub mod neighbors;
 pub mod observe;
+mod par;
 pub mod particles;
 pub mod pressure;
 pub mod record;
@@ -30,9 +34,7 @@ pub mod scene;
 pub mod setup;
 pub mod simulation;
 pub mod solver;
-pub mod inlet;
 pub mod viscosity;
-mod par;
 
 pub use error::{SceneError, SimError};
 pub use observe::Observables;

@@ -110,9 +110,22 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 impl Cg {
     /// Solve A x = b for symmetric positive definite A, starting from the given x
     /// (warm start). Stops at ||r|| <= tol ||b|| or after `max_iter` iterations.
-    pub fn solve(&mut self, a: &Csr, b: &[f64], x: &mut [f64], tol: f64, max_iter: usize) -> SolveStats {
+    pub fn solve(
+        &mut self,
+        a: &Csr,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iter: usize,
+    ) -> SolveStats {
         let n = a.rows();
-        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.q, &mut self.inv_diag] {
+        for v in [
+            &mut self.r,
+            &mut self.z,
+            &mut self.p,
+            &mut self.q,
+            &mut self.inv_diag,
+        ] {
             v.resize(n, 0.0);
         }
         let b_norm = dot(b, b).sqrt();
@@ -228,7 +241,11 @@ mod tests {
         let mut cg = Cg::default();
         let st = cg.solve(&a, &b, &mut x, 1e-12, 10 * n);
         assert!(st.converged, "{st:?}");
-        let err = x.iter().zip(&x_true).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let err = x
+            .iter()
+            .zip(&x_true)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(err < 1e-8, "max error {err}");
         // warm start from the solution: zero iterations
         let st2 = cg.solve(&a, &b, &mut x, 1e-10, 10);

@@ -82,7 +82,11 @@ impl Observer {
                 self.arrivals[k] = Some(t);
             }
         }
-        if self.samples.last().is_none_or(|(ts, _)| t - ts >= SAMPLE_DT) {
+        if self
+            .samples
+            .last()
+            .is_none_or(|(ts, _)| t - ts >= SAMPLE_DT)
+        {
             self.samples.push((t, self.max_flow));
             let keep_from = self
                 .samples
@@ -102,11 +106,21 @@ impl Observer {
     }
 
     /// The seed's stop rule: at least `fraction` unyielded, after the flow started.
-    pub fn update_stop(&mut self, t: f64, unyielded_fraction: f64, fraction: f64, min_time: f64) -> bool {
+    pub fn update_stop(
+        &mut self,
+        t: f64,
+        unyielded_fraction: f64,
+        fraction: f64,
+        min_time: f64,
+    ) -> bool {
         if unyielded_fraction < fraction {
             self.flow_started = true;
         }
-        if self.stop_time.is_none() && self.flow_started && t >= min_time && unyielded_fraction >= fraction {
+        if self.stop_time.is_none()
+            && self.flow_started
+            && t >= min_time
+            && unyielded_fraction >= fraction
+        {
             self.stop_time = Some(t);
         }
         self.stop_time.is_some()
@@ -160,7 +174,9 @@ impl Clusters {
             let r = self.find(i);
             size[r as usize] += 1;
         }
-        (0..n).max_by_key(|&r| (size[r], std::cmp::Reverse(r))).map(|r| r as u32)
+        (0..n)
+            .max_by_key(|&r| (size[r], std::cmp::Reverse(r)))
+            .map(|r| r as u32)
     }
 }
 

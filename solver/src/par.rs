@@ -51,11 +51,13 @@ where
             *o = f(i);
         }
     } else {
-        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, chunk)| {
-            for (k, o) in chunk.iter_mut().enumerate() {
-                *o = f(c * CHUNK + k);
-            }
-        });
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                for (k, o) in chunk.iter_mut().enumerate() {
+                    *o = f(c * CHUNK + k);
+                }
+            });
     }
 }
 
@@ -70,11 +72,13 @@ where
             f(i, o);
         }
     } else {
-        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, chunk)| {
-            for (k, o) in chunk.iter_mut().enumerate() {
-                f(c * CHUNK + k, o);
-            }
-        });
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                for (k, o) in chunk.iter_mut().enumerate() {
+                    f(c * CHUNK + k, o);
+                }
+            });
     }
 }
 
@@ -86,8 +90,14 @@ mod tests {
     fn sum_is_independent_of_thread_count() {
         let n = 100_003;
         let f = |i: usize| ((i as f64) * 0.37).sin() * 1e-3 + 1.0 / (1.0 + i as f64);
-        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let two = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
         let a = one.install(|| sum(n, f));
         let b = two.install(|| sum(n, f));
         assert_eq!(a.to_bits(), b.to_bits());

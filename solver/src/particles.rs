@@ -27,6 +27,9 @@ pub struct Particles<const D: usize> {
     pub vel: Vec<SVector<f64, D>>,
     /// Pressure (Pa); kept between steps to warm-start the PPE solve.
     pub pressure: Vec<f64>,
+    /// Equivalent shear rate sqrt(2 D:D) (1/s) measured at the start of the step;
+    /// sets the effective viscosity and the unyielded flag (fluid entries only).
+    pub shear_rate: Vec<f64>,
     /// Stable identity (tracers follow it through re-sorting).
     pub id: Vec<u32>,
     /// Gate index of a wall/dummy particle, `NO_GATE` otherwise.
@@ -43,8 +46,6 @@ pub struct Particles<const D: usize> {
 /// Values recomputed every step; not part of the state.
 #[derive(Debug, Clone, Default)]
 pub struct Derived {
-    /// Equivalent shear rate sqrt(2 D:D) (1/s), fluid only (indexed by fluid index).
-    pub shear_rate: Vec<f64>,
     /// Effective viscosity (Pa s), fluid only.
     pub viscosity: Vec<f64>,
     /// Unyielded flag (gdot < pi_c), fluid only.
@@ -59,6 +60,7 @@ impl<const D: usize> Particles<D> {
             pos: Vec::new(),
             vel: Vec::new(),
             pressure: Vec::new(),
+            shear_rate: Vec::new(),
             id: Vec::new(),
             gate: Vec::new(),
             n_dummy: 0,
@@ -105,6 +107,7 @@ impl<const D: usize> Particles<D> {
         self.pos.push(x);
         self.vel.push(v);
         self.pressure.push(0.0);
+        self.shear_rate.push(0.0);
         self.id.push(self.next_id);
         self.gate.push(NO_GATE);
         self.next_id = self.next_id.wrapping_add(1);
@@ -123,6 +126,8 @@ impl<const D: usize> Particles<D> {
         k = 0;
         retain_by(&mut self.pressure, &flags, &mut k);
         k = 0;
+        retain_by(&mut self.shear_rate, &flags, &mut k);
+        k = 0;
         retain_by(&mut self.id, &flags, &mut k);
         k = 0;
         retain_by(&mut self.gate, &flags, &mut k);
@@ -136,6 +141,7 @@ impl<const D: usize> Particles<D> {
         permute(&mut self.pos[fs..], perm);
         permute(&mut self.vel[fs..], perm);
         permute(&mut self.pressure[fs..], perm);
+        permute(&mut self.shear_rate[fs..], perm);
         permute(&mut self.id[fs..], perm);
     }
 }

@@ -8,7 +8,7 @@
 //! are clipped. The gradient uses the neighbourhood minimum `p_hat` for
 //! stability (Koshizuka & Oka 1996, eq. 11).
 
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
 use crate::kernel::{weight, Kernel};
 use crate::linalg::{Cg, Csr, SolveStats};
@@ -158,29 +158,39 @@ pub fn solve<const D: usize>(
 }
 
 /// Pressure gradient at positions `x` for every fluid particle (fluid-indexed),
-/// with the neighbourhood minimum (Koshizuka & Oka 1996, eq. 11).
+/// with the neighbourhood minimum `p_hat` (Koshizuka & Oka 1996, eq. 11).
+///
+/// `corrected`: the sum is multiplied by the inverse of the first-order corrective
+/// matrix `C_i = d/n0 sum (x_ij x_ij^T) w / r^2` (Khayyer & Gotoh 2011, JCP 230),
+/// exact for linear fields even where the neighbourhood is cut by the free
+/// surface; falls back to the plain sum where `C_i` is near-singular. In our
+/// hydrostatic tank the plain form let a surface sloshing mode grow until the
+/// run blew up; the corrected form keeps it bounded (see the issue note).
 pub fn gradient<const D: usize>(
     k: &Kernel,
     p: &Particles<D>,
     nbr: &NeighborList,
     x: &[SVector<f64, D>],
+    corrected: bool,
     out: &mut Vec<SVector<f64, D>>,
 ) {
     let first = p.n_dummy;
     let fs = p.fluid_start();
     out.resize(p.n_fluid(), SVector::zeros());
     let coef = k.gradient_coefficient();
+    let re2 = k.re_n * k.re_n;
     par::fill(out, |f| {
         let i = fs + f;
         let xi = x[i];
-        let mut p_min = p.pressure[i];
+        let mut p_hat = p.pressure[i];
         for &j in nbr.of(i) {
             let j = j as usize;
-            if j >= first && (x[j] - xi).norm_squared() < k.re_n * k.re_n {
-                p_min = p_min.min(p.pressure[j]);
+            if j >= first && (x[j] - xi).norm_squared() < re2 {
+                p_hat = p_hat.min(p.pressure[j]);
             }
         }
         let mut g = SVector::<f64, D>::zeros();
+        let mut c = SMatrix::<f64, D, D>::zeros();
         for &j in nbr.of(i) {
             let j = j as usize;
             if j < first {
@@ -190,9 +200,22 @@ pub fn gradient<const D: usize>(
             let r2 = d.norm_squared();
             let w = weight(r2.sqrt(), k.re_n);
             if w != 0.0 {
-                g += d * ((p.pressure[j] - p_min) * w / r2);
+                g += d * ((p.pressure[j] - p_hat) * w / r2);
+                if corrected {
+                    c += d * d.transpose() * (w / r2);
+                }
             }
         }
-        g * coef
+        g *= coef;
+        if corrected {
+            let c = c * coef;
+            let scale = c.trace() / D as f64;
+            if let Some(inv) = c.try_inverse() {
+                if inv.norm() * scale < 10.0 {
+                    return inv * g;
+                }
+            }
+        }
+        g
     });
 }

@@ -47,7 +47,11 @@ fn in_box<const D: usize>(x: &SVector<f64, D>, min: &[f64], max: &[f64], l0: f64
     })
 }
 
-fn dist_to_segment<const D: usize>(x: &SVector<f64, D>, a: &SVector<f64, D>, b: &SVector<f64, D>) -> f64 {
+fn dist_to_segment<const D: usize>(
+    x: &SVector<f64, D>,
+    a: &SVector<f64, D>,
+    b: &SVector<f64, D>,
+) -> f64 {
     let ab = b - a;
     let len2 = ab.norm_squared();
     let t = if len2 > 0.0 {
@@ -163,7 +167,10 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
     if scene.dimension != D {
         return Err(SceneError::invalid(
             "dimension",
-            format!("scene has dimension {}, solver built for {D}", scene.dimension),
+            format!(
+                "scene has dimension {}, solver built for {D}",
+                scene.dimension
+            ),
         ));
     }
     let l0 = scene.particle_spacing;
@@ -202,7 +209,11 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
             *f |= SOLID;
             continue;
         }
-        if let Some(g) = scene.gates.iter().position(|g| in_box(&x, &g.min, &g.max, l0)) {
+        if let Some(g) = scene
+            .gates
+            .iter()
+            .position(|g| in_box(&x, &g.min, &g.max, l0))
+        {
             *f |= GATE;
             gate_of[idx] = g as u16;
             continue;
@@ -277,7 +288,11 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
             }
             if let Some(j) = lat.flat(&n) {
                 let fj = flags[j];
-                let reachable = if is_gate { open(fj) } else { open_for_walls(fj) };
+                let reachable = if is_gate {
+                    open(fj)
+                } else {
+                    open_for_walls(fj)
+                };
                 if reachable {
                     let d2: i64 = o.iter().map(|v| v * v).sum();
                     best = best.min(d2 as f64);
@@ -297,6 +312,7 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
         particles.pos.push(*x);
         particles.vel.push(SVector::zeros());
         particles.pressure.push(0.0);
+        particles.shear_rate.push(0.0);
         particles.id.push(particles.next_id);
         particles.gate.push(*g);
         particles.next_id += 1;

@@ -72,7 +72,9 @@ impl Snapshot {
     /// Checks the header; the payload is checked when restored.
     pub fn from_bytes(bytes: &[u8]) -> Result<Snapshot, SimError> {
         if bytes.len() < 8 + 8 || &bytes[..8] != SNAPSHOT_MAGIC {
-            return Err(SimError::Snapshot("not a concrete-mps snapshot (bad header)".into()));
+            return Err(SimError::Snapshot(
+                "not a concrete-mps snapshot (bad header)".into(),
+            ));
         }
         Ok(Snapshot {
             bytes: bytes.to_vec(),
@@ -96,7 +98,10 @@ fn check_finite(name: &str, v: f64) -> Result<(), SimError> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(SimError::invalid(name, format!("must be a finite number, got {v}")))
+        Err(SimError::invalid(
+            name,
+            format!("must be a finite number, got {v}"),
+        ))
     }
 }
 
@@ -150,7 +155,10 @@ impl Simulation {
     pub fn advance_by(&mut self, dt: f64) -> Result<usize, SimError> {
         check_finite("step size", dt)?;
         if dt < 0.0 {
-            return Err(SimError::invalid("step size", format!("must be >= 0, got {dt}")));
+            return Err(SimError::invalid(
+                "step size",
+                format!("must be >= 0, got {dt}"),
+            ));
         }
         let t = self.time() + dt;
         self.advance_to(t)
@@ -161,7 +169,10 @@ impl Simulation {
     pub fn set_pour_rate(&mut self, m3_per_s: f64) -> Result<(), SimError> {
         check_finite("pour_rate", m3_per_s)?;
         if m3_per_s < 0.0 {
-            return Err(SimError::invalid("pour_rate", format!("must be >= 0 m3/s, got {m3_per_s}")));
+            return Err(SimError::invalid(
+                "pour_rate",
+                format!("must be >= 0 m3/s, got {m3_per_s}"),
+            ));
         }
         dispatch!(mut self, s => s.set_pour_rate(m3_per_s))
     }
@@ -172,11 +183,18 @@ impl Simulation {
     }
 
     /// Change yield stress (Pa) and plastic viscosity (Pa s); the next step uses them.
-    pub fn set_rheology(&mut self, yield_stress: f64, plastic_viscosity: f64) -> Result<(), SimError> {
+    pub fn set_rheology(
+        &mut self,
+        yield_stress: f64,
+        plastic_viscosity: f64,
+    ) -> Result<(), SimError> {
         check_finite("yield_stress", yield_stress)?;
         check_finite("plastic_viscosity", plastic_viscosity)?;
         if yield_stress < 0.0 {
-            return Err(SimError::invalid("yield_stress", format!("must be >= 0 Pa, got {yield_stress}")));
+            return Err(SimError::invalid(
+                "yield_stress",
+                format!("must be >= 0 Pa, got {yield_stress}"),
+            ));
         }
         if plastic_viscosity <= 0.0 {
             return Err(SimError::invalid(
@@ -195,7 +213,10 @@ impl Simulation {
     pub fn set_beta(&mut self, beta: f64) -> Result<(), SimError> {
         check_finite("beta", beta)?;
         if !(beta > 0.0 && beta <= 1.0) {
-            return Err(SimError::invalid("beta", format!("must lie in (0, 1], got {beta}")));
+            return Err(SimError::invalid(
+                "beta",
+                format!("must lie in (0, 1], got {beta}"),
+            ));
         }
         self.scene.material.beta = beta;
         let r = self.rheology();
@@ -207,7 +228,10 @@ impl Simulation {
     pub fn set_density(&mut self, density: f64) -> Result<(), SimError> {
         check_finite("density", density)?;
         if density <= 0.0 {
-            return Err(SimError::invalid("density", format!("must be > 0 kg/m3, got {density}")));
+            return Err(SimError::invalid(
+                "density",
+                format!("must be > 0 kg/m3, got {density}"),
+            ));
         }
         self.scene.material.density = density;
         dispatch!(mut self, s => s.set_density(density));
@@ -259,6 +283,59 @@ impl Simulation {
         dispatch!(self, s => s.tracer_paths())
     }
 
+    /// Arrival times of the scene's `observe.arrival_distances` (distance m, time s).
+    pub fn arrival_times(&self) -> Vec<(f64, Option<f64>)> {
+        let times = dispatch!(self, s => s.arrivals().to_vec());
+        self.scene
+            .observe
+            .arrival_distances
+            .iter()
+            .copied()
+            .zip(times)
+            .collect()
+    }
+
+    /// Height of the fluid (m above the lowest wall surface under it, taken as the
+    /// lowest fluid particle minus l0/2) at each probe position along the flow axis:
+    /// top of the fluid particles within 0.75 l0 of the probe, plus l0/2. 0 where dry.
+    pub fn heights_at(&self, probes: &[f64]) -> Vec<f64> {
+        let axis = self.scene.observe.axis;
+        let up = self
+            .scene
+            .gravity
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(k, _)| k)
+            .unwrap_or(1);
+        let l0 = self.scene.particle_spacing;
+        let ps = self.fluid_particles();
+        let floor = ps
+            .iter()
+            .map(|p| p.position[up])
+            .fold(f64::INFINITY, f64::min)
+            - 0.5 * l0;
+        probes
+            .iter()
+            .map(|x| {
+                ps.iter()
+                    .filter(|p| (p.position[axis] - x).abs() <= 0.75 * l0)
+                    .map(|p| p.position[up] + 0.5 * l0 - floor)
+                    .fold(0.0, f64::max)
+            })
+            .collect()
+    }
+
+    /// Wall-clock split of the last step's phases (for benchmarks).
+    pub fn phase_times(&self) -> crate::solver::PhaseTimes {
+        dispatch!(self, s => s.phase_times)
+    }
+
+    /// Number of wall + dummy particles.
+    pub fn wall_particle_count(&self) -> usize {
+        dispatch!(self, s => s.particles().fluid_start())
+    }
+
     /// Save the complete state.
     pub fn snapshot(&self) -> Snapshot {
         let payload = dispatch!(self, s => s.state_bytes());
@@ -280,7 +357,8 @@ impl Simulation {
         fp.copy_from_slice(&b[8..16]);
         if u64::from_le_bytes(fp) != scene_fingerprint(&self.scene_without_rheology()) {
             return Err(SimError::Snapshot(
-                "the snapshot belongs to another scene (geometry, spacing or settings differ)".into(),
+                "the snapshot belongs to another scene (geometry, spacing or settings differ)"
+                    .into(),
             ));
         }
         let material = dispatch!(mut self, s => s.restore_state_bytes(&b[16..]))?;

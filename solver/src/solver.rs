@@ -78,6 +78,7 @@ pub struct Solver<const D: usize> {
     n_star: Vec<f64>,
     surface: Vec<bool>,
     gdot_raw: Vec<f64>,
+    gdot_smooth: Vec<f64>,
     visc_cg: Cg,
     ppe_cg: Cg,
     pub phase_times: PhaseTimes,
@@ -156,12 +157,14 @@ impl<const D: usize> Solver<D> {
             n_star: Vec::new(),
             surface: Vec::new(),
             gdot_raw: Vec::new(),
+            gdot_smooth: Vec::new(),
             visc_cg: Cg::default(),
             ppe_cg: Cg::default(),
             phase_times: PhaseTimes::default(),
         };
         solver.open_due_gates();
         solver.prepare_neighbors(0.0);
+        solver.measure_shear_rates();
         solver.update_rheology_fields();
         solver.observe();
         solver.record_tracers();
@@ -206,7 +209,10 @@ impl<const D: usize> Solver<D> {
     }
 
     pub fn pour_rate(&self) -> f64 {
-        self.inlet.as_ref().map(|i| i.rate(self.time)).unwrap_or(0.0)
+        self.inlet
+            .as_ref()
+            .map(|i| i.rate(self.time))
+            .unwrap_or(0.0)
     }
 
     /// Time step the adaptive rule (or the scene's fixed dt) asks for now.
@@ -265,7 +271,8 @@ impl<const D: usize> Solver<D> {
         if changed {
             let open = self.gate_open.clone();
             let gate = self.p.gate.clone();
-            self.p.retain(|i| gate[i] == NO_GATE || !open[gate[i] as usize]);
+            self.p
+                .retain(|i| gate[i] == NO_GATE || !open[gate[i] as usize]);
             self.walls_sorted = false;
         }
         changed
@@ -307,23 +314,44 @@ impl<const D: usize> Solver<D> {
         self.nbr = build_list(&self.grid, &self.cells, &self.p, &self.p.pos, cutoff);
     }
 
+    /// Effective viscosity and unyielded flag from the stored shear rates.
     fn update_rheology_fields(&mut self) {
         let nf = self.p.n_fluid();
-        viscosity::shear_rates(&self.kernel, &self.p, &self.nbr, &mut self.gdot_raw);
-        let mut gdot = std::mem::take(&mut self.p.derived.shear_rate);
-        if self.spec.smooth_strain_rate {
-            viscosity::smooth(&self.kernel, &self.p, &self.nbr, &self.gdot_raw, &mut gdot);
-        } else {
-            gdot.clear();
-            gdot.extend_from_slice(&self.gdot_raw);
-        }
+        let fs = self.p.fluid_start();
         let r = self.rheology;
+        let gdot = &self.p.shear_rate[fs..];
         let d = &mut self.p.derived;
         d.viscosity.resize(nf, 0.0);
         d.unyielded.resize(nf, false);
         par::fill(&mut d.viscosity, |f| r.effective_viscosity(gdot[f]));
         par::fill(&mut d.unyielded, |f| r.is_unyielded(gdot[f]));
-        d.shear_rate = gdot;
+    }
+
+    /// Shear rates of the current velocities (smoothed when asked), stored per particle.
+    fn measure_shear_rates(&mut self) {
+        let fs = self.p.fluid_start();
+        viscosity::shear_rates(
+            &self.kernel,
+            &self.p,
+            &self.nbr,
+            &self.p.vel[fs..],
+            &mut self.gdot_raw,
+        );
+        let mut smooth = std::mem::take(&mut self.gdot_smooth);
+        let rates: &[f64] = if self.spec.smooth_strain_rate {
+            viscosity::smooth(
+                &self.kernel,
+                &self.p,
+                &self.nbr,
+                &self.gdot_raw,
+                &mut smooth,
+            );
+            &smooth
+        } else {
+            &self.gdot_raw
+        };
+        self.p.shear_rate[fs..].copy_from_slice(rates);
+        self.gdot_smooth = smooth;
     }
 
     /// One step of at most `limit` seconds.
@@ -344,9 +372,9 @@ impl<const D: usize> Solver<D> {
         let fs = self.p.fluid_start();
         let nf = self.p.n_fluid();
         let rho = self.material.density;
-        let l0 = self.kernel.l0;
 
         // 1. rheology and implicit viscous prediction
+        self.measure_shear_rates();
         self.update_rheology_fields();
         let visc_stats = viscosity::implicit_predict(
             &self.kernel,
@@ -370,7 +398,13 @@ impl<const D: usize> Solver<D> {
         }
 
         // 3. number density and PPE at x*
-        pressure::number_density(&self.kernel, &self.p, &self.nbr, &self.x_star, &mut self.n_star);
+        pressure::number_density(
+            &self.kernel,
+            &self.p,
+            &self.nbr,
+            &self.x_star,
+            &mut self.n_star,
+        );
         let prm = PpeParams {
             density: rho,
             dt,
@@ -396,7 +430,14 @@ impl<const D: usize> Solver<D> {
         let t3 = std::time::Instant::now();
 
         // 4. correction
-        pressure::gradient(&self.kernel, &self.p, &self.nbr, &self.x_star, &mut self.grad);
+        pressure::gradient(
+            &self.kernel,
+            &self.p,
+            &self.nbr,
+            &self.x_star,
+            self.spec.pressure_gradient == crate::scene::GradientForm::Corrected,
+            &mut self.grad,
+        );
         let backup_pos: Vec<SVector<f64, D>> = self.p.pos[fs..].to_vec();
         let backup_vel: Vec<SVector<f64, D>> = self.p.vel[fs..].to_vec();
         for f in 0..nf {
@@ -409,8 +450,12 @@ impl<const D: usize> Solver<D> {
         self.collide(dt);
 
         // 6. divergence check: refuse the step, keep the previous state
-        let bad = (fs..self.p.len())
-            .any(|i| !self.p.vel[i].iter().chain(self.p.pos[i].iter()).all(|v| v.is_finite()));
+        let bad = (fs..self.p.len()).any(|i| {
+            !self.p.vel[i]
+                .iter()
+                .chain(self.p.pos[i].iter())
+                .all(|v| v.is_finite())
+        });
         if bad {
             self.p.pos[fs..].copy_from_slice(&backup_pos);
             self.p.vel[fs..].copy_from_slice(&backup_vel);
@@ -507,7 +552,8 @@ impl<const D: usize> Solver<D> {
         let l0 = self.kernel.l0;
         let rho = self.material.density;
         let axis = self.observe_spec.axis;
-        let ke = 0.5 * rho * self.particle_volume * par::sum(nf, |f| self.p.vel[fs + f].norm_squared());
+        let ke =
+            0.5 * rho * self.particle_volume * par::sum(nf, |f| self.p.vel[fs + f].norm_squared());
         let vmax = par::max(nf, |f| self.p.vel[fs + f].norm());
         // Main body: largest cluster of fluid particles linked closer than 1.5 l0
         // (neighbour list is from the start of the step; new particles are ignored).
@@ -520,7 +566,8 @@ impl<const D: usize> Solver<D> {
             for i in fs..limit {
                 for &j in self.nbr.of(i) {
                     let j = j as usize;
-                    if j > i && j < limit && (self.p.pos[j] - self.p.pos[i]).norm_squared() < link2 {
+                    if j > i && j < limit && (self.p.pos[j] - self.p.pos[i]).norm_squared() < link2
+                    {
                         cl.union((i - fs) as u32, (j - fs) as u32);
                     }
                 }
@@ -535,9 +582,9 @@ impl<const D: usize> Solver<D> {
                 front = (best + 0.5 * l0 - self.observe_spec.origin).max(0.0);
             }
         }
-        let (flow, vel) = self
-            .observer
-            .update_front(self.time, front, &self.observe_spec.arrival_distances);
+        let (flow, vel) =
+            self.observer
+                .update_front(self.time, front, &self.observe_spec.arrival_distances);
         let unyielded = &self.p.derived.unyielded;
         let n_un = unyielded.iter().filter(|u| **u).count();
         let frac = if unyielded.is_empty() {
@@ -654,8 +701,12 @@ impl<const D: usize> Solver<D> {
             .with_limit(1 << 34)
             .deserialize(bytes)
             .map_err(|e| SimError::Snapshot(format!("payload does not decode: {e}")))?;
-        if st.gate_open.len() != self.gate_times.len() || st.particles.pos.len() != st.particles.vel.len() {
-            return Err(SimError::Snapshot("payload does not match this scene".into()));
+        if st.gate_open.len() != self.gate_times.len()
+            || st.particles.pos.len() != st.particles.vel.len()
+        {
+            return Err(SimError::Snapshot(
+                "payload does not match this scene".into(),
+            ));
         }
         self.p = st.particles;
         self.time = st.time;
@@ -670,6 +721,7 @@ impl<const D: usize> Solver<D> {
         self.obs = st.obs;
         self.walls_sorted = false;
         self.prepare_neighbors(0.0);
+        self.measure_shear_rates();
         self.update_rheology_fields();
         Ok(st.material)
     }
@@ -697,6 +749,7 @@ fn permute_range<const D: usize>(p: &mut Particles<D>, base: usize, perm: &[u32]
     let old_pos: Vec<_> = p.pos[base..base + n].to_vec();
     let old_vel: Vec<_> = p.vel[base..base + n].to_vec();
     let old_p: Vec<_> = p.pressure[base..base + n].to_vec();
+    let old_g: Vec<_> = p.shear_rate[base..base + n].to_vec();
     let old_id: Vec<_> = p.id[base..base + n].to_vec();
     let old_gate: Vec<_> = p.gate[base..base + n].to_vec();
     for (k, &src) in perm.iter().enumerate() {
@@ -704,6 +757,7 @@ fn permute_range<const D: usize>(p: &mut Particles<D>, base: usize, perm: &[u32]
         p.pos[base + k] = old_pos[s];
         p.vel[base + k] = old_vel[s];
         p.pressure[base + k] = old_p[s];
+        p.shear_rate[base + k] = old_g[s];
         p.id[base + k] = old_id[s];
         p.gate[base + k] = old_gate[s];
     }

@@ -17,8 +17,15 @@ use crate::neighbors::NeighborList;
 use crate::par;
 use crate::particles::Particles;
 
-/// Equivalent shear rate of every fluid particle (indexed from 0 = first fluid).
-pub fn shear_rates<const D: usize>(k: &Kernel, p: &Particles<D>, nbr: &NeighborList, out: &mut Vec<f64>) {
+/// Equivalent shear rate of every fluid particle (indexed from 0 = first fluid)
+/// for the fluid velocity field `vel` (fluid-indexed; walls are at rest).
+pub fn shear_rates<const D: usize>(
+    k: &Kernel,
+    p: &Particles<D>,
+    nbr: &NeighborList,
+    vel: &[SVector<f64, D>],
+    out: &mut Vec<f64>,
+) {
     let fs = p.fluid_start();
     let nf = p.n_fluid();
     out.resize(nf, 0.0);
@@ -26,7 +33,7 @@ pub fn shear_rates<const D: usize>(k: &Kernel, p: &Particles<D>, nbr: &NeighborL
     par::fill(out, |f| {
         let i = fs + f;
         let xi = p.pos[i];
-        let ui = p.vel[i];
+        let ui = vel[f];
         let mut g = SMatrix::<f64, D, D>::zeros();
         for &j in nbr.of(i) {
             let j = j as usize;
@@ -36,7 +43,7 @@ pub fn shear_rates<const D: usize>(k: &Kernel, p: &Particles<D>, nbr: &NeighborL
             if w == 0.0 {
                 continue;
             }
-            let du = if j >= fs { p.vel[j] - ui } else { -ui };
+            let du = if j >= fs { vel[j - fs] - ui } else { -ui };
             g += du * d.transpose() * (w / r2);
         }
         g *= coef;
@@ -47,7 +54,13 @@ pub fn shear_rates<const D: usize>(k: &Kernel, p: &Particles<D>, nbr: &NeighborL
 
 /// Shepard-smoothed shear rate over fluid neighbours within re_n (reduces the
 /// particle noise that keeps a plug above the yield threshold, physics.md 5).
-pub fn smooth<const D: usize>(k: &Kernel, p: &Particles<D>, nbr: &NeighborList, raw: &[f64], out: &mut Vec<f64>) {
+pub fn smooth<const D: usize>(
+    k: &Kernel,
+    p: &Particles<D>,
+    nbr: &NeighborList,
+    raw: &[f64],
+    out: &mut Vec<f64>,
+) {
     let fs = p.fluid_start();
     out.resize(raw.len(), 0.0);
     par::fill(out, |f| {

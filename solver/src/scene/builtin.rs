@@ -3,10 +3,19 @@
 /// (name, TOML text) of every built-in scene.
 pub const BUILTINS: &[(&str, &str)] = &[
     ("lflow", include_str!("../../../examples/scenes/lflow.toml")),
-    ("dam-break", include_str!("../../../examples/scenes/dam-break.toml")),
-    ("hydrostatic", include_str!("../../../examples/scenes/hydrostatic.toml")),
+    (
+        "dam-break",
+        include_str!("../../../examples/scenes/dam-break.toml"),
+    ),
+    (
+        "hydrostatic",
+        include_str!("../../../examples/scenes/hydrostatic.toml"),
+    ),
     ("slump", include_str!("../../../examples/scenes/slump.toml")),
-    ("channel-pour", include_str!("../../../examples/scenes/channel-pour.toml")),
+    (
+        "channel-pour",
+        include_str!("../../../examples/scenes/channel-pour.toml"),
+    ),
 ];
 
 /// Names of the built-in scenes.

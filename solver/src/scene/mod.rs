@@ -105,11 +105,21 @@ pub struct BoxRegion {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Solid {
-    Box { min: Vec<f64>, max: Vec<f64> },
+    Box {
+        min: Vec<f64>,
+        max: Vec<f64>,
+    },
     /// Every point within `thickness / 2` of the polyline is solid (2D).
-    Polyline { points: Vec<Vec<f64>>, thickness: f64 },
+    Polyline {
+        points: Vec<Vec<f64>>,
+        thickness: f64,
+    },
     /// A cylinder (3D): axis from `a` to `b`, radius (reinforcing bars).
-    Cylinder { a: Vec<f64>, b: Vec<f64>, radius: f64 },
+    Cylinder {
+        a: Vec<f64>,
+        b: Vec<f64>,
+        radius: f64,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -220,6 +230,15 @@ pub enum PpeSource {
     Mixed,
 }
 
+/// Form of the pressure gradient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum GradientForm {
+    Standard,
+    #[default]
+    Corrected,
+}
+
 /// Numerical settings (defaults follow physics.md 1 / MPS-Basic).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -232,6 +251,10 @@ pub struct SolverSpec {
     pub re_laplacian: f64,
     #[serde(default)]
     pub ppe_source: PpeSource,
+    /// Pressure gradient: `corrected` (first-order corrective matrix, default) or
+    /// `standard` (Koshizuka & Oka's plain sum).
+    #[serde(default)]
+    pub pressure_gradient: GradientForm,
     /// Relaxation of the density term of the PPE source.
     #[serde(default = "default_gamma")]
     pub gamma: f64,
@@ -277,7 +300,7 @@ fn default_alpha() -> f64 {
     0.45e-9
 }
 fn default_tol() -> f64 {
-    1e-7
+    1e-6
 }
 fn default_wall_layers() -> u32 {
     2
@@ -301,6 +324,7 @@ impl Default for SolverSpec {
             re_number_density: default_re_n(),
             re_laplacian: default_re_l(),
             ppe_source: PpeSource::default(),
+            pressure_gradient: GradientForm::default(),
             gamma: default_gamma(),
             compressibility: default_alpha(),
             surface_threshold: None,

@@ -9,7 +9,10 @@ fn finite(field: &str, v: f64) -> R {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(SceneError::invalid(field, format!("must be a finite number, got {v}")))
+        Err(SceneError::invalid(
+            field,
+            format!("must be a finite number, got {v}"),
+        ))
     }
 }
 
@@ -36,7 +39,10 @@ fn in_range(field: &str, v: f64, lo: f64, hi: f64) -> R {
     if v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(SceneError::invalid(field, format!("must lie in [{lo}, {hi}], got {v}")))
+        Err(SceneError::invalid(
+            field,
+            format!("must lie in [{lo}, {hi}], got {v}"),
+        ))
     }
 }
 
@@ -44,7 +50,10 @@ fn vector(field: &str, v: &[f64], dim: usize) -> R {
     if v.len() != dim {
         return Err(SceneError::invalid(
             field,
-            format!("needs {dim} components (dimension = {dim}), got {}", v.len()),
+            format!(
+                "needs {dim} components (dimension = {dim}), got {}",
+                v.len()
+            ),
         ));
     }
     for (k, x) in v.iter().enumerate() {
@@ -154,7 +163,10 @@ pub(super) fn validate(s: &Scene) -> R {
             Solid::Box { min, max } => boxed(&f, min, max, d)?,
             Solid::Polyline { points, thickness } => {
                 if d != 2 {
-                    return Err(SceneError::invalid(&f, "a polyline wall needs dimension = 2"));
+                    return Err(SceneError::invalid(
+                        &f,
+                        "a polyline wall needs dimension = 2",
+                    ));
                 }
                 if points.len() < 2 {
                     return Err(SceneError::invalid(
@@ -169,7 +181,10 @@ pub(super) fn validate(s: &Scene) -> R {
             }
             Solid::Cylinder { a, b, radius } => {
                 if d != 3 {
-                    return Err(SceneError::invalid(&f, "a cylinder wall needs dimension = 3"));
+                    return Err(SceneError::invalid(
+                        &f,
+                        "a cylinder wall needs dimension = 3",
+                    ));
                 }
                 vector(&format!("{f}.a"), a, d)?;
                 vector(&format!("{f}.b"), b, d)?;
@@ -194,7 +209,10 @@ pub(super) fn validate(s: &Scene) -> R {
         vector("inlet.direction", &inlet.direction, d)?;
         let norm: f64 = inlet.direction.iter().map(|x| x * x).sum::<f64>().sqrt();
         if norm <= 0.0 {
-            return Err(SceneError::invalid("inlet.direction", "must not be the zero vector"));
+            return Err(SceneError::invalid(
+                "inlet.direction",
+                "must not be the zero vector",
+            ));
         }
         positive("inlet.width", inlet.width)?;
         if inlet.width < s.particle_spacing {
@@ -221,7 +239,10 @@ pub(super) fn validate(s: &Scene) -> R {
         }
     }
     if s.fluid.is_empty() && s.inlet.is_none() {
-        return Err(SceneError::invalid("fluid", "the scene has no fluid block and no inlet"));
+        return Err(SceneError::invalid(
+            "fluid",
+            "the scene has no fluid block and no inlet",
+        ));
     }
 
     let t = &s.time;
@@ -261,12 +282,23 @@ pub(super) fn validate(s: &Scene) -> R {
         in_range("solver.surface_threshold", b, 0.1, 1.0)?;
     }
     in_range("solver.ppe_tolerance", v.ppe_tolerance, 1e-14, 0.1)?;
-    in_range("solver.viscosity_tolerance", v.viscosity_tolerance, 1e-14, 0.1)?;
+    in_range(
+        "solver.viscosity_tolerance",
+        v.viscosity_tolerance,
+        1e-14,
+        0.1,
+    )?;
     if v.wall_layers == 0 || v.wall_layers > 8 {
-        return Err(SceneError::invalid("solver.wall_layers", "must lie in 1..=8"));
+        return Err(SceneError::invalid(
+            "solver.wall_layers",
+            "must lie in 1..=8",
+        ));
     }
     if v.dummy_layers > 8 {
-        return Err(SceneError::invalid("solver.dummy_layers", "must lie in 0..=8"));
+        return Err(SceneError::invalid(
+            "solver.dummy_layers",
+            "must lie in 0..=8",
+        ));
     }
     let re_max = v.re_number_density.max(v.re_laplacian);
     if ((v.wall_layers + v.dummy_layers) as f64) < re_max.floor() {
@@ -291,7 +323,10 @@ pub(super) fn validate(s: &Scene) -> R {
     for k in 0..d {
         let n = ((hi[k] - lo[k]) + 2.0 * pad) / s.particle_spacing + 1.0;
         if !n.is_finite() {
-            return Err(SceneError::invalid("particle_spacing", "the scene extent is not finite"));
+            return Err(SceneError::invalid(
+                "particle_spacing",
+                "the scene extent is not finite",
+            ));
         }
         points *= n;
     }

@@ -1,0 +1,273 @@
+//! `concrete-mps run`: one scene to its end time or the seed's stop rule.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::output::{self, SeriesRow, Summary, SERIES_HEADER};
+use super::{apply, plots, Overrides};
+use crate::{ParticleState, Scene, Simulation};
+
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    /// Built-in scene name (see `concrete-mps scenes`) or a TOML scene file
+    #[arg(default_value = "lflow")]
+    pub scene: String,
+    #[command(flatten)]
+    pub overrides: Overrides,
+    /// Output folder (default runs/<scene>)
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// No progress bar and no report on stdout
+    #[arg(long)]
+    pub quiet: bool,
+    /// Skip the PNG plots
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+/// Interval of simulated time between rows of series.csv (s).
+const SERIES_DT: f64 = 0.01;
+
+pub struct RunOutcome {
+    pub summary: Summary,
+    pub series: Vec<SeriesRow>,
+    pub out_dir: PathBuf,
+}
+
+fn build_scene(args: &RunArgs) -> Result<Scene, String> {
+    let mut scene = Scene::load(&args.scene).map_err(|e| e.to_string())?;
+    apply(&mut scene, &args.overrides)?;
+    Ok(scene)
+}
+
+/// Run and write every output; Err carries a message for the user.
+pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
+    let scene = build_scene(args)?;
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&scene.name));
+    std::fs::create_dir_all(&out_dir)
+        .map_err(|e| format!("cannot create output folder {}: {e}", out_dir.display()))?;
+    std::fs::write(out_dir.join("scene.toml"), scene.to_toml())
+        .map_err(|e| format!("cannot write into {}: {e}", out_dir.display()))?;
+
+    let mut sim = Simulation::from_scene(&scene).map_err(|e| e.to_string())?;
+    let initial = sim.observables().particle_count;
+    let end = scene.time.end_time;
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(1000);
+        b.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} t = {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b
+    };
+    let frame_times = [0.1 * end, 0.3 * end];
+    let mut frames: Vec<(f64, Vec<ParticleState>)> = vec![(0.0, sim.fluid_particles())];
+    let mut next_frame = 0;
+    let mut series = vec![SeriesRow(sim.observables())];
+    let mut next_row = SERIES_DT;
+    let mut at_s: serde_json::Map<String, serde_json::Value> = serde_json::Map::new();
+    let checkpoints = [1.0, 2.0, 4.0, 6.0];
+    let mut next_cp = 0;
+    let t0 = Instant::now();
+    let mut failure = None;
+    let mut particle_steps = 0.0;
+    while sim.time() < end - 1e-12 {
+        let n_all = (sim.observables().particle_count + sim.wall_particle_count()) as f64;
+        if let Err(e) = sim.step() {
+            failure = Some(e.to_string());
+            break;
+        }
+        particle_steps += n_all;
+        let o = sim.observables();
+        if o.time_s >= next_row - 1e-12 {
+            series.push(SeriesRow(o));
+            next_row += SERIES_DT;
+            bar.set_position(((o.time_s / end) * 1000.0) as u64);
+            bar.set_message(format!(
+                "{:.2} s  flow {:.3} m  unyielded {:.0} %",
+                o.time_s,
+                o.flow_distance_m,
+                100.0 * o.unyielded_fraction
+            ));
+        }
+        while next_cp < checkpoints.len() && o.time_s >= checkpoints[next_cp] - 1e-12 {
+            at_s.insert(
+                format!("{}", checkpoints[next_cp]),
+                o.flow_distance_m.into(),
+            );
+            next_cp += 1;
+        }
+        if next_frame < frame_times.len() && o.time_s >= frame_times[next_frame] {
+            frames.push((o.time_s, sim.fluid_particles()));
+            next_frame += 1;
+        }
+        if scene.time.stop_rule && o.stopped {
+            break;
+        }
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    let last = sim.observables();
+    if series.last().map(|r| r.0.time_s) != Some(last.time_s) {
+        series.push(SeriesRow(last));
+    }
+    frames.push((last.time_s, sim.fluid_particles()));
+    let ps = sim.fluid_particles();
+    let nan = ps.iter().any(|p| {
+        !p.position
+            .iter()
+            .chain(p.velocity.iter())
+            .all(|v| v.is_finite())
+    });
+    let summary = Summary {
+        scene: scene.name.clone(),
+        dimension: scene.dimension,
+        particles: last.particle_count,
+        wall_particles: sim.wall_particle_count(),
+        particle_spacing_m: scene.particle_spacing,
+        density_kg_m3: scene.material.density,
+        yield_stress_pa: scene.material.yield_stress,
+        plastic_viscosity_pa_s: scene.material.plastic_viscosity,
+        beta: scene.material.beta,
+        steps: last.steps,
+        simulated_time_s: last.time_s,
+        stop_time_s: last.stop_time_s,
+        stopped_by_rule: scene.time.stop_rule && last.stopped,
+        flow_distance_m: last.flow_distance_m,
+        unyielded_fraction: last.unyielded_fraction,
+        max_speed_m_s: last.max_speed_m_s,
+        kinetic_energy_j: last.kinetic_energy_j,
+        escaped_particles: last.escaped_particles,
+        initial_particles: initial,
+        poured_volume_m3: last.poured_volume_m3,
+        wall_time_s: wall,
+        particle_steps_per_s: if wall > 0.0 {
+            particle_steps / wall
+        } else {
+            0.0
+        },
+        arrivals: output::arrival_map(&sim),
+        heights: output::height_map(&sim),
+        flow_distance_at_s: at_s,
+        nan_detected: nan,
+    };
+    write_outputs(
+        &out_dir,
+        &sim,
+        &summary,
+        &series,
+        &frames,
+        &ps,
+        args.no_plots,
+    )?;
+    if let Some(reason) = failure {
+        return Err(format!(
+            "run stopped at t = {:.4} s: {reason}; outputs up to then are in {}",
+            last.time_s,
+            out_dir.display()
+        ));
+    }
+    Ok(RunOutcome {
+        summary,
+        series,
+        out_dir,
+    })
+}
+
+fn write_outputs(
+    dir: &Path,
+    sim: &Simulation,
+    summary: &Summary,
+    series: &[SeriesRow],
+    frames: &[(f64, Vec<ParticleState>)],
+    ps: &[ParticleState],
+    no_plots: bool,
+) -> Result<(), String> {
+    let io = |e: std::io::Error| format!("cannot write into {}: {e}", dir.display());
+    let json = serde_json::to_string_pretty(summary).map_err(|e| e.to_string())?;
+    std::fs::write(dir.join("summary.json"), json + "\n").map_err(io)?;
+    let mut csv = String::from(SERIES_HEADER);
+    csv.push('\n');
+    for r in series {
+        csv.push_str(&r.csv());
+        csv.push('\n');
+    }
+    std::fs::write(dir.join("series.csv"), csv).map_err(io)?;
+    output::write_particles(&dir.join("particles.csv"), ps).map_err(io)?;
+    if !sim.tracer_paths().is_empty() {
+        output::write_tracers(&dir.join("tracers.csv"), sim.tracer_paths()).map_err(io)?;
+    }
+    if no_plots {
+        return Ok(());
+    }
+    let name = &summary.scene;
+    let walls = sim.wall_positions();
+    let flow: Vec<(f64, f64)> = series
+        .iter()
+        .map(|r| (r.0.time_s, r.0.flow_distance_m))
+        .collect();
+    plots::lines(
+        &dir.join("flow_distance.png"),
+        &format!(
+            "{name}: flow distance (tau_y = {} Pa, eta = {} Pa s)",
+            summary.yield_stress_pa, summary.plastic_viscosity_pa_s
+        ),
+        "time (s)",
+        "flow distance (m)",
+        &[(String::new(), flow)],
+    )?;
+    plots::snapshots(
+        &dir.join("snapshots.png"),
+        &format!("{name}: particles (red = unyielded)"),
+        &walls,
+        frames,
+    )?;
+    if !sim.tracer_paths().is_empty() {
+        plots::pathlines(
+            &dir.join("pathlines.png"),
+            &format!("{name}: tracer pathlines"),
+            &walls,
+            sim.tracer_paths(),
+        )?;
+    }
+    Ok(())
+}
+
+/// Print the short report of a finished run.
+pub fn report(o: &RunOutcome) {
+    let s = &o.summary;
+    println!("scene            {}", s.scene);
+    println!(
+        "particles        {} concrete + {} wall/dummy (l0 = {} m)",
+        s.particles, s.wall_particles, s.particle_spacing_m
+    );
+    println!(
+        "material         tau_y = {} Pa, eta = {} Pa s, rho = {} kg/m3, beta = {}",
+        s.yield_stress_pa, s.plastic_viscosity_pa_s, s.density_kg_m3, s.beta
+    );
+    println!(
+        "simulated        {:.3} s in {} steps, {:.2} s wall ({:.3e} particle-steps/s)",
+        s.simulated_time_s, s.steps, s.wall_time_s, s.particle_steps_per_s
+    );
+    match s.stop_time_s {
+        Some(t) => println!("stop rule        fired at {t:.3} s"),
+        None => println!(
+            "stop rule        did not fire (unyielded {:.1} % at the end)",
+            100.0 * s.unyielded_fraction
+        ),
+    }
+    println!("flow distance    {:.4} m", s.flow_distance_m);
+    for (k, v) in s.arrivals.iter().chain(s.heights.iter()) {
+        println!("{k:<16} {v}");
+    }
+    println!("escaped          {}", s.escaped_particles);
+    println!("outputs          {}", o.out_dir.display());
+}
