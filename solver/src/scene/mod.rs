@@ -300,7 +300,7 @@ fn default_alpha() -> f64 {
     0.45e-9
 }
 fn default_tol() -> f64 {
-    1e-6
+    1e-5
 }
 fn default_wall_layers() -> u32 {
     2
