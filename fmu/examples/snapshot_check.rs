@@ -14,12 +14,22 @@ fn main() {
     a.advance_to(2.0).unwrap();
     b.advance_to(2.0).unwrap();
     let (oa, ob) = (a.observables(), b.observables());
-    println!("continue:         {:.17} steps {}", oa.flow_distance_m, oa.steps);
-    println!("restore-in-place: {:.17} steps {}", ob.flow_distance_m, ob.steps);
+    println!(
+        "continue:         {:.17} steps {}",
+        oa.flow_distance_m, oa.steps
+    );
+    println!(
+        "restore-in-place: {:.17} steps {}",
+        ob.flow_distance_m, ob.steps
+    );
     let mut c = Simulation::from_scene(&scene).unwrap();
     c.restore(&snap).unwrap();
     c.advance_to(2.0).unwrap();
-    println!("restore-fresh:    {:.17} steps {}", c.observables().flow_distance_m, c.observables().steps);
+    println!(
+        "restore-fresh:    {:.17} steps {}",
+        c.observables().flow_distance_m,
+        c.observables().steps
+    );
     // snapshot of a restored sim equals the snapshot
     let mut d = Simulation::from_scene(&scene).unwrap();
     d.restore(&snap).unwrap();
@@ -31,5 +41,8 @@ fn main() {
     f.restore(&snap).unwrap();
     e.step().unwrap();
     f.step().unwrap();
-    println!("one step after: same snapshot {}", e.snapshot() == f.snapshot());
+    println!(
+        "one step after: same snapshot {}",
+        e.snapshot() == f.snapshot()
+    );
 }

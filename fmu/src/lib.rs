@@ -22,3 +22,6 @@ pub fn model_description() -> String {
 pub fn guid() -> String {
     fmi2::xml::guid(&model::INFO)
 }
+
+#[cfg(test)]
+mod tests;

@@ -7,7 +7,8 @@ use std::path::{Path, PathBuf};
 use concrete_mps::{Scene, SimError, Simulation};
 
 use crate::fmi2::{
-    Causality, Logger, Model, ModelInfo, Start, StepOutcome, UnitDef, VarType, Variability, Variable,
+    Causality, Logger, Model, ModelInfo, Start, StepOutcome, UnitDef, VarType, Variability,
+    Variable,
 };
 use crate::recording::{self, RunRecorder};
 
@@ -30,7 +31,13 @@ pub const VR_FRONT_VELOCITY: u32 = 11;
 pub const VR_PARTICLE_COUNT: u32 = 12;
 pub const VR_STOPPED: u32 = 13;
 
-const fn input(name: &'static str, vr: u32, start: f64, unit: &'static str, description: &'static str) -> Variable {
+const fn input(
+    name: &'static str,
+    vr: u32,
+    start: f64,
+    unit: &'static str,
+    description: &'static str,
+) -> Variable {
     Variable {
         name,
         vr,
@@ -64,7 +71,13 @@ const fn param(
     }
 }
 
-const fn output(name: &'static str, vr: u32, ty: VarType, unit: Option<&'static str>, description: &'static str) -> Variable {
+const fn output(
+    name: &'static str,
+    vr: u32,
+    ty: VarType,
+    unit: Option<&'static str>,
+    description: &'static str,
+) -> Variable {
     Variable {
         name,
         vr,
@@ -168,13 +181,48 @@ pub static VARIABLES: &[Variable] = &[
 ];
 
 static UNITS: &[UnitDef] = &[
-    UnitDef { name: "m", kg: 0, m: 1, s: 0 },
-    UnitDef { name: "m3", kg: 0, m: 3, s: 0 },
-    UnitDef { name: "m3/s", kg: 0, m: 3, s: -1 },
-    UnitDef { name: "m/s", kg: 0, m: 1, s: -1 },
-    UnitDef { name: "Pa", kg: 1, m: -1, s: -2 },
-    UnitDef { name: "Pa.s", kg: 1, m: -1, s: -1 },
-    UnitDef { name: "kg/m3", kg: 1, m: -3, s: 0 },
+    UnitDef {
+        name: "m",
+        kg: 0,
+        m: 1,
+        s: 0,
+    },
+    UnitDef {
+        name: "m3",
+        kg: 0,
+        m: 3,
+        s: 0,
+    },
+    UnitDef {
+        name: "m3/s",
+        kg: 0,
+        m: 3,
+        s: -1,
+    },
+    UnitDef {
+        name: "m/s",
+        kg: 0,
+        m: 1,
+        s: -1,
+    },
+    UnitDef {
+        name: "Pa",
+        kg: 1,
+        m: -1,
+        s: -2,
+    },
+    UnitDef {
+        name: "Pa.s",
+        kg: 1,
+        m: -1,
+        s: -1,
+    },
+    UnitDef {
+        name: "kg/m3",
+        kg: 1,
+        m: -3,
+        s: 0,
+    },
 ];
 
 pub static INFO: ModelInfo = ModelInfo {
@@ -265,7 +313,9 @@ fn sim_err(e: SimError) -> String {
 /// FMU's resources folder first, then as given).
 fn load_scene(name: &str, resource_dir: Option<&Path>) -> Result<Scene, String> {
     if name.trim().is_empty() {
-        return Err("`scene` is empty: give a built-in scene name or a path to a scene file".into());
+        return Err(
+            "`scene` is empty: give a built-in scene name or a path to a scene file".into(),
+        );
     }
     let is_builtin = concrete_mps::scene::builtin_text(name).is_some();
     let mut target = name.to_string();
@@ -326,14 +376,19 @@ impl ConcreteMps {
     }
 
     fn observables(&self) -> concrete_mps::Observables {
-        self.running.as_ref().map(|r| r.sim.observables()).unwrap_or_default()
+        self.running
+            .as_ref()
+            .map(|r| r.sim.observables())
+            .unwrap_or_default()
     }
 
     /// Close the recording, if any.
     fn finish_recorder(&mut self, log: &Logger) -> Result<(), String> {
         if let Some(r) = self.running.as_mut() {
             if let Some(mut rec) = r.recorder.take() {
-                return rec.finish().inspect_err(|e| log.warning(&format!("recording: {e}")));
+                return rec
+                    .finish()
+                    .inspect_err(|e| log.warning(&format!("recording: {e}")));
             }
         }
         Ok(())
@@ -372,7 +427,9 @@ impl Model for ConcreteMps {
 
     fn get_integer(&self, var: &Variable) -> Result<i32, String> {
         match var.vr {
-            VR_PARTICLE_COUNT => Ok(i32::try_from(self.observables().particle_count).unwrap_or(i32::MAX)),
+            VR_PARTICLE_COUNT => {
+                Ok(i32::try_from(self.observables().particle_count).unwrap_or(i32::MAX))
+            }
             _ => Err(format!("no Integer value for `{}`", var.name)),
         }
     }
@@ -403,7 +460,10 @@ impl Model for ConcreteMps {
                     VR_PLASTIC_VISCOSITY => r.sim.set_rheology(v.yield_stress, value),
                     VR_DENSITY => r.sim.set_density(value),
                     VR_BETA => r.sim.set_beta(value),
-                    _ => Err(SimError::invalid(var.name, "cannot be changed after initialization")),
+                    _ => Err(SimError::invalid(
+                        var.name,
+                        "cannot be changed after initialization",
+                    )),
                 };
                 res.map_err(sim_err)?;
             }
@@ -536,9 +596,16 @@ impl Model for ConcreteMps {
             scene,
             mcap_path,
         };
-        for (name, x) in ["pour_rate", "yield_stress", "plastic_viscosity", "density", "beta", "particle_spacing"]
-            .iter()
-            .zip(reals)
+        for (name, x) in [
+            "pour_rate",
+            "yield_stress",
+            "plastic_viscosity",
+            "density",
+            "beta",
+            "particle_spacing",
+        ]
+        .iter()
+        .zip(reals)
         {
             check_real(name, x).map_err(|e| format!("saved state: {e}"))?;
         }
@@ -594,7 +661,12 @@ impl<'a> Reader<'a> {
             .pos
             .checked_add(n)
             .filter(|e| *e <= self.b.len())
-            .ok_or_else(|| format!("saved state truncated at byte {} (wanted {n} more)", self.pos))?;
+            .ok_or_else(|| {
+                format!(
+                    "saved state truncated at byte {} (wanted {n} more)",
+                    self.pos
+                )
+            })?;
         let s = &self.b[self.pos..end];
         self.pos = end;
         Ok(s)
@@ -634,7 +706,10 @@ impl<'a> Reader<'a> {
         if self.pos == self.b.len() {
             Ok(())
         } else {
-            Err(format!("saved state: {} trailing bytes", self.b.len() - self.pos))
+            Err(format!(
+                "saved state: {} trailing bytes",
+                self.b.len() - self.pos
+            ))
         }
     }
 }

@@ -26,7 +26,9 @@ pub trait RunRecorder {
 pub fn check_output_path(path: &str) -> Result<PathBuf, String> {
     let p = PathBuf::from(path);
     if p.is_dir() {
-        return Err(format!("`mcap_path` = {path:?} is a directory; give a file name"));
+        return Err(format!(
+            "`mcap_path` = {path:?} is a directory; give a file name"
+        ));
     }
     let parent = match p.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
@@ -39,7 +41,11 @@ pub fn check_output_path(path: &str) -> Result<PathBuf, String> {
         ));
     }
     // Prove the directory writable with a probe file (removed at once).
-    let probe = parent.join(format!(".concrete-mps-fmu-probe-{}-{:p}", std::process::id(), &p));
+    let probe = parent.join(format!(
+        ".concrete-mps-fmu-probe-{}-{:p}",
+        std::process::id(),
+        &p
+    ));
     match OpenOptions::new().write(true).create_new(true).open(&probe) {
         Ok(f) => {
             drop(f);
@@ -54,7 +60,11 @@ pub fn check_output_path(path: &str) -> Result<PathBuf, String> {
 }
 
 /// The single place where recording is connected (see the module docs).
-pub fn open_recorder(path: &Path, _scene: &Scene, log: &Logger) -> Result<Option<Box<dyn RunRecorder>>, String> {
+pub fn open_recorder(
+    path: &Path,
+    _scene: &Scene,
+    log: &Logger,
+) -> Result<Option<Box<dyn RunRecorder>>, String> {
     log.warning(&format!(
         "MCAP recording not available in this build (concrete_mps::record has no recorder yet): {} is not written",
         path.display()

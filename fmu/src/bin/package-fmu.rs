@@ -38,10 +38,19 @@ fn fail(msg: String) -> ExitCode {
 
 fn main() -> ExitCode {
     let manifest_dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let workspace = manifest_dir.parent().map(Path::to_path_buf).unwrap_or(manifest_dir.clone());
+    let workspace = manifest_dir
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or(manifest_dir.clone());
     let target_dir = std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
-        .map(|p| if p.is_relative() { workspace.join(p) } else { p })
+        .map(|p| {
+            if p.is_relative() {
+                workspace.join(p)
+            } else {
+                p
+            }
+        })
         .unwrap_or_else(|| workspace.join("target"));
 
     if !(cfg!(target_os = "linux") && cfg!(target_arch = "x86_64")) {

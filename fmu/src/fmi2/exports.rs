@@ -41,7 +41,8 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
     categories: *const Fmi2String,
 ) -> Fmi2Status {
     call::<M>(c, "fmi2SetDebugLogging", state::SET_DEBUG_LOGGING, |i| {
-        i.set_debug_logging(logging_on, n_categories, categories)
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.set_debug_logging(logging_on, n_categories, categories) }
     })
 }
 
@@ -91,16 +92,22 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Fmi2Component) -> Fmi2Status {
-    call::<M>(c, "fmi2EnterInitializationMode", state::ENTER_INITIALIZATION_MODE, |i| {
-        i.enter_initialization_mode()
-    })
+    call::<M>(
+        c,
+        "fmi2EnterInitializationMode",
+        state::ENTER_INITIALIZATION_MODE,
+        |i| i.enter_initialization_mode(),
+    )
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2ExitInitializationMode(c: Fmi2Component) -> Fmi2Status {
-    call::<M>(c, "fmi2ExitInitializationMode", state::EXIT_INITIALIZATION_MODE, |i| {
-        i.exit_initialization_mode()
-    })
+    call::<M>(
+        c,
+        "fmi2ExitInitializationMode",
+        state::EXIT_INITIALIZATION_MODE,
+        |i| i.exit_initialization_mode(),
+    )
 }
 
 #[no_mangle]
@@ -120,7 +127,10 @@ pub unsafe extern "C" fn fmi2GetReal(
     nvr: usize,
     value: *mut Fmi2Real,
 ) -> Fmi2Status {
-    call::<M>(c, "fmi2GetReal", state::GET_VALUES, |i| i.get_real(vr, nvr, value))
+    call::<M>(c, "fmi2GetReal", state::GET_VALUES, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.get_real(vr, nvr, value) }
+    })
 }
 
 #[no_mangle]
@@ -130,7 +140,10 @@ pub unsafe extern "C" fn fmi2GetInteger(
     nvr: usize,
     value: *mut Fmi2Integer,
 ) -> Fmi2Status {
-    call::<M>(c, "fmi2GetInteger", state::GET_VALUES, |i| i.get_integer(vr, nvr, value))
+    call::<M>(c, "fmi2GetInteger", state::GET_VALUES, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.get_integer(vr, nvr, value) }
+    })
 }
 
 #[no_mangle]
@@ -140,7 +153,10 @@ pub unsafe extern "C" fn fmi2GetBoolean(
     nvr: usize,
     value: *mut Fmi2Boolean,
 ) -> Fmi2Status {
-    call::<M>(c, "fmi2GetBoolean", state::GET_VALUES, |i| i.get_boolean(vr, nvr, value))
+    call::<M>(c, "fmi2GetBoolean", state::GET_VALUES, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.get_boolean(vr, nvr, value) }
+    })
 }
 
 #[no_mangle]
@@ -150,7 +166,10 @@ pub unsafe extern "C" fn fmi2GetString(
     nvr: usize,
     value: *mut Fmi2String,
 ) -> Fmi2Status {
-    call::<M>(c, "fmi2GetString", state::GET_VALUES, |i| i.get_string(vr, nvr, value))
+    call::<M>(c, "fmi2GetString", state::GET_VALUES, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.get_string(vr, nvr, value) }
+    })
 }
 
 #[no_mangle]
@@ -160,7 +179,10 @@ pub unsafe extern "C" fn fmi2SetReal(
     nvr: usize,
     value: *const Fmi2Real,
 ) -> Fmi2Status {
-    call::<M>(c, "fmi2SetReal", state::SET_VALUES, |i| i.set_real(vr, nvr, value))
+    call::<M>(c, "fmi2SetReal", state::SET_VALUES, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.set_real(vr, nvr, value) }
+    })
 }
 
 #[no_mangle]
@@ -170,7 +192,10 @@ pub unsafe extern "C" fn fmi2SetInteger(
     nvr: usize,
     value: *const Fmi2Integer,
 ) -> Fmi2Status {
-    call::<M>(c, "fmi2SetInteger", state::SET_VALUES, |i| i.set_integer(vr, nvr, value))
+    call::<M>(c, "fmi2SetInteger", state::SET_VALUES, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.set_integer(vr, nvr, value) }
+    })
 }
 
 #[no_mangle]
@@ -180,7 +205,10 @@ pub unsafe extern "C" fn fmi2SetBoolean(
     nvr: usize,
     value: *const Fmi2Boolean,
 ) -> Fmi2Status {
-    call::<M>(c, "fmi2SetBoolean", state::SET_VALUES, |i| i.set_boolean(vr, nvr, value))
+    call::<M>(c, "fmi2SetBoolean", state::SET_VALUES, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.set_boolean(vr, nvr, value) }
+    })
 }
 
 #[no_mangle]
@@ -190,22 +218,39 @@ pub unsafe extern "C" fn fmi2SetString(
     nvr: usize,
     value: *const Fmi2String,
 ) -> Fmi2Status {
-    call::<M>(c, "fmi2SetString", state::SET_VALUES, |i| i.set_string(vr, nvr, value))
+    call::<M>(c, "fmi2SetString", state::SET_VALUES, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.set_string(vr, nvr, value) }
+    })
 }
 
 #[no_mangle]
-pub unsafe extern "C" fn fmi2GetFMUstate(c: Fmi2Component, fmu_state: *mut Fmi2FmuState) -> Fmi2Status {
-    call::<M>(c, "fmi2GetFMUstate", state::GET_FMU_STATE, |i| i.get_fmu_state(fmu_state))
+pub unsafe extern "C" fn fmi2GetFMUstate(
+    c: Fmi2Component,
+    fmu_state: *mut Fmi2FmuState,
+) -> Fmi2Status {
+    call::<M>(c, "fmi2GetFMUstate", state::GET_FMU_STATE, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.get_fmu_state(fmu_state) }
+    })
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetFMUstate(c: Fmi2Component, fmu_state: Fmi2FmuState) -> Fmi2Status {
-    call::<M>(c, "fmi2SetFMUstate", state::SET_FMU_STATE, |i| i.set_fmu_state(fmu_state))
+    call::<M>(c, "fmi2SetFMUstate", state::SET_FMU_STATE, |i| {
+        i.set_fmu_state(fmu_state)
+    })
 }
 
 #[no_mangle]
-pub unsafe extern "C" fn fmi2FreeFMUstate(c: Fmi2Component, fmu_state: *mut Fmi2FmuState) -> Fmi2Status {
-    call::<M>(c, "fmi2FreeFMUstate", state::FREE_FMU_STATE, |i| i.free_fmu_state(fmu_state))
+pub unsafe extern "C" fn fmi2FreeFMUstate(
+    c: Fmi2Component,
+    fmu_state: *mut Fmi2FmuState,
+) -> Fmi2Status {
+    call::<M>(c, "fmi2FreeFMUstate", state::FREE_FMU_STATE, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.free_fmu_state(fmu_state) }
+    })
 }
 
 #[no_mangle]
@@ -215,7 +260,8 @@ pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
     size: *mut usize,
 ) -> Fmi2Status {
     call::<M>(c, "fmi2SerializedFMUstateSize", state::SERIALIZE, |i| {
-        i.serialized_size(fmu_state, size)
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.serialized_size(fmu_state, size) }
     })
 }
 
@@ -227,7 +273,8 @@ pub unsafe extern "C" fn fmi2SerializeFMUstate(
     size: usize,
 ) -> Fmi2Status {
     call::<M>(c, "fmi2SerializeFMUstate", state::SERIALIZE, |i| {
-        i.serialize(fmu_state, serialized_state, size)
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.serialize(fmu_state, serialized_state, size) }
     })
 }
 
@@ -239,7 +286,8 @@ pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
     fmu_state: *mut Fmi2FmuState,
 ) -> Fmi2Status {
     call::<M>(c, "fmi2DeSerializeFMUstate", state::SERIALIZE, |i| {
-        i.deserialize(serialized_state, size, fmu_state)
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.deserialize(serialized_state, size, fmu_state) }
     })
 }
 
@@ -335,7 +383,10 @@ pub unsafe extern "C" fn fmi2GetRealStatus(
     kind: Fmi2StatusKind,
     value: *mut Fmi2Real,
 ) -> Fmi2Status {
-    call::<M>(c, "fmi2GetRealStatus", state::GET_STATUS, |i| i.get_real_status(kind, value))
+    call::<M>(c, "fmi2GetRealStatus", state::GET_STATUS, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.get_real_status(kind, value) }
+    })
 }
 
 #[no_mangle]
@@ -344,7 +395,12 @@ pub unsafe extern "C" fn fmi2GetIntegerStatus(
     _kind: Fmi2StatusKind,
     _value: *mut Fmi2Integer,
 ) -> Fmi2Status {
-    unsupported(c, "fmi2GetIntegerStatus", state::GET_STATUS, "no integer status kind is defined for Co-Simulation")
+    unsupported(
+        c,
+        "fmi2GetIntegerStatus",
+        state::GET_STATUS,
+        "no integer status kind is defined for Co-Simulation",
+    )
 }
 
 #[no_mangle]
@@ -353,7 +409,10 @@ pub unsafe extern "C" fn fmi2GetBooleanStatus(
     kind: Fmi2StatusKind,
     value: *mut Fmi2Boolean,
 ) -> Fmi2Status {
-    call::<M>(c, "fmi2GetBooleanStatus", state::GET_STATUS, |i| i.get_boolean_status(kind, value))
+    call::<M>(c, "fmi2GetBooleanStatus", state::GET_STATUS, |i| {
+        // SAFETY: the importer\'s pointers are passed on unchanged under the FMI contract.
+        unsafe { i.get_boolean_status(kind, value) }
+    })
 }
 
 #[no_mangle]

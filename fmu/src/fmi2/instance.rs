@@ -122,7 +122,9 @@ pub fn decode_file_uri(uri: &str) -> Result<PathBuf, String> {
         } else if r.starts_with('/') {
             r
         } else {
-            return Err(format!("resource location `{uri}` names a remote host; only local file URIs are supported"));
+            return Err(format!(
+                "resource location `{uri}` names a remote host; only local file URIs are supported"
+            ));
         }
     } else if let Some(r) = uri.strip_prefix("file:") {
         r
@@ -130,20 +132,28 @@ pub fn decode_file_uri(uri: &str) -> Result<PathBuf, String> {
         return Err(format!("resource location `{uri}` is not a file URI"));
     };
     if !rest.starts_with('/') {
-        return Err(format!("resource location `{uri}` is not an absolute file URI"));
+        return Err(format!(
+            "resource location `{uri}` is not an absolute file URI"
+        ));
     }
     let bytes = rest.as_bytes();
     let mut out = Vec::with_capacity(bytes.len());
     let mut k = 0;
     while k < bytes.len() {
         if bytes[k] == b'%' {
-            let hex = bytes.get(k + 1..k + 3).and_then(|h| std::str::from_utf8(h).ok());
+            let hex = bytes
+                .get(k + 1..k + 3)
+                .and_then(|h| std::str::from_utf8(h).ok());
             match hex.and_then(|h| u8::from_str_radix(h, 16).ok()) {
                 Some(b) => {
                     out.push(b);
                     k += 3;
                 }
-                None => return Err(format!("resource location `{uri}` has a bad percent-escape at byte {k}")),
+                None => {
+                    return Err(format!(
+                        "resource location `{uri}` has a bad percent-escape at byte {k}"
+                    ))
+                }
             }
         } else {
             out.push(bytes[k]);
@@ -151,7 +161,9 @@ pub fn decode_file_uri(uri: &str) -> Result<PathBuf, String> {
         }
     }
     if out.contains(&0) {
-        return Err(format!("resource location `{uri}` decodes to a path with a NUL byte"));
+        return Err(format!(
+            "resource location `{uri}` decodes to a path with a NUL byte"
+        ));
     }
     #[cfg(unix)]
     {
@@ -202,7 +214,9 @@ pub fn call<M: Model>(
                 // SAFETY: as above; the borrow inside the closure that panicked has ended.
                 let inst = unsafe { &mut *(c as *mut Instance<M>) };
                 inst.state = State::Fatal;
-                inst.logger.error(&format!("{func}: internal error ({what}); the instance is unusable, free it"));
+                inst.logger.error(&format!(
+                    "{func}: internal error ({what}); the instance is unusable, free it"
+                ));
             }));
             Fmi2Status::Fatal
         }
@@ -233,7 +247,11 @@ pub unsafe fn instantiate<M: Model>(
         };
         // SAFETY: null or NUL-terminated per the FMI contract.
         let name = unsafe { c_text(instance_name) };
-        let logger = Logger::new(callbacks, name.as_deref().unwrap_or("(null)"), logging_on != 0);
+        let logger = Logger::new(
+            callbacks,
+            name.as_deref().unwrap_or("(null)"),
+            logging_on != 0,
+        );
         let Some(name) = name else {
             logger.error("fmi2Instantiate: instanceName is NULL");
             return std::ptr::null_mut();
@@ -271,7 +289,9 @@ pub unsafe fn instantiate<M: Model>(
             Some(uri) => match decode_file_uri(&uri) {
                 Ok(p) => Some(p),
                 Err(e) => {
-                    logger.warning(&format!("fmi2Instantiate: {e}; scene files are looked up as given"));
+                    logger.warning(&format!(
+                        "fmi2Instantiate: {e}; scene files are looked up as given"
+                    ));
                     None
                 }
             },
@@ -279,7 +299,10 @@ pub unsafe fn instantiate<M: Model>(
         let model = M::instantiate(resource_dir.clone(), &logger);
         logger.event(&format!(
             "fmi2Instantiate: instance `{name}` created (resources: {})",
-            resource_dir.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "none".into())
+            resource_dir
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|| "none".into())
         ));
         let inst = Box::new(Instance {
             logger,
@@ -325,7 +348,14 @@ impl<M: Model> Instance<M> {
         Fmi2Status::Error
     }
 
-    pub fn set_debug_logging(&mut self, on: Fmi2Boolean, n: usize, categories: *const Fmi2String) -> Fmi2Status {
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn set_debug_logging(
+        &mut self,
+        on: Fmi2Boolean,
+        n: usize,
+        categories: *const Fmi2String,
+    ) -> Fmi2Status {
         // SAFETY: the importer passes n category pointers (FMI contract).
         let Some(cats) = (unsafe { arg_slice(categories, n) }) else {
             return self.fail("fmi2SetDebugLogging: categories is NULL but nCategories > 0");
@@ -344,12 +374,21 @@ impl<M: Model> Instance<M> {
         }
     }
 
-    pub fn setup_experiment(&mut self, start: f64, stop_defined: Fmi2Boolean, stop: f64) -> Fmi2Status {
+    pub fn setup_experiment(
+        &mut self,
+        start: f64,
+        stop_defined: Fmi2Boolean,
+        stop: f64,
+    ) -> Fmi2Status {
         if !start.is_finite() {
-            return self.fail(&format!("fmi2SetupExperiment: startTime must be finite, got {start}"));
+            return self.fail(&format!(
+                "fmi2SetupExperiment: startTime must be finite, got {start}"
+            ));
         }
-        if stop_defined != 0 && !(stop >= start) {
-            return self.fail(&format!("fmi2SetupExperiment: stopTime = {stop} must be >= startTime = {start}"));
+        if stop_defined != 0 && stop.partial_cmp(&start).is_none_or(|o| o.is_lt()) {
+            return self.fail(&format!(
+                "fmi2SetupExperiment: stopTime = {stop} must be >= startTime = {start}"
+            ));
         }
         self.start_time = start;
         self.time = start;
@@ -393,11 +432,17 @@ impl<M: Model> Instance<M> {
         self.start_time = 0.0;
         self.time = 0.0;
         self.strings.clear();
-        self.logger.event("fmi2Reset: back to the instantiated state, every variable at its start value");
+        self.logger
+            .event("fmi2Reset: back to the instantiated state, every variable at its start value");
         Fmi2Status::Ok
     }
 
-    fn lookup(&self, func: &str, vr: Fmi2ValueReference, ty: VarType) -> Result<&'static Variable, String> {
+    fn lookup(
+        &self,
+        func: &str,
+        vr: Fmi2ValueReference,
+        ty: VarType,
+    ) -> Result<&'static Variable, String> {
         match M::info().variable(vr) {
             None => Err(format!("{func}: unknown value reference {vr}")),
             Some(v) if v.ty != ty => Err(format!(
@@ -427,12 +472,18 @@ impl<M: Model> Instance<M> {
                 v.causality.xml_name()
             ))
         } else {
-            Err(format!("{func}: `{}` is an {} and cannot be set", v.name, v.causality.xml_name()))
+            Err(format!(
+                "{func}: `{}` is an {} and cannot be set",
+                v.name,
+                v.causality.xml_name()
+            ))
         }
     }
 
     /// fmi2Get{Real,Integer,Boolean}: one generic body.
-    fn get_values<T: Copy>(
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    unsafe fn get_values<T: Copy>(
         &mut self,
         func: &str,
         ty: VarType,
@@ -462,21 +513,63 @@ impl<M: Model> Instance<M> {
         Fmi2Status::Ok
     }
 
-    pub fn get_real(&mut self, vr: *const Fmi2ValueReference, n: usize, out: *mut Fmi2Real) -> Fmi2Status {
-        self.get_values("fmi2GetReal", VarType::Real, vr, n, out, |m, v| m.get_real(v))
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn get_real(
+        &mut self,
+        vr: *const Fmi2ValueReference,
+        n: usize,
+        out: *mut Fmi2Real,
+    ) -> Fmi2Status {
+        // SAFETY: the pointers are passed on under this function's own contract.
+        unsafe {
+            self.get_values("fmi2GetReal", VarType::Real, vr, n, out, |m, v| {
+                m.get_real(v)
+            })
+        }
     }
 
-    pub fn get_integer(&mut self, vr: *const Fmi2ValueReference, n: usize, out: *mut Fmi2Integer) -> Fmi2Status {
-        self.get_values("fmi2GetInteger", VarType::Integer, vr, n, out, |m, v| m.get_integer(v))
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn get_integer(
+        &mut self,
+        vr: *const Fmi2ValueReference,
+        n: usize,
+        out: *mut Fmi2Integer,
+    ) -> Fmi2Status {
+        // SAFETY: the pointers are passed on under this function's own contract.
+        unsafe {
+            self.get_values("fmi2GetInteger", VarType::Integer, vr, n, out, |m, v| {
+                m.get_integer(v)
+            })
+        }
     }
 
-    pub fn get_boolean(&mut self, vr: *const Fmi2ValueReference, n: usize, out: *mut Fmi2Boolean) -> Fmi2Status {
-        self.get_values("fmi2GetBoolean", VarType::Boolean, vr, n, out, |m, v| {
-            m.get_boolean(v).map(|b| if b { FMI2_TRUE } else { FMI2_FALSE })
-        })
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn get_boolean(
+        &mut self,
+        vr: *const Fmi2ValueReference,
+        n: usize,
+        out: *mut Fmi2Boolean,
+    ) -> Fmi2Status {
+        // SAFETY: the pointers are passed on under this function's own contract.
+        unsafe {
+            self.get_values("fmi2GetBoolean", VarType::Boolean, vr, n, out, |m, v| {
+                m.get_boolean(v)
+                    .map(|b| if b { FMI2_TRUE } else { FMI2_FALSE })
+            })
+        }
     }
 
-    pub fn get_string(&mut self, vr: *const Fmi2ValueReference, n: usize, out: *mut Fmi2String) -> Fmi2Status {
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn get_string(
+        &mut self,
+        vr: *const Fmi2ValueReference,
+        n: usize,
+        out: *mut Fmi2String,
+    ) -> Fmi2Status {
         let func = "fmi2GetString";
         // SAFETY: as in get_values.
         let Some(vrs) = (unsafe { arg_slice(vr, n) }) else {
@@ -507,7 +600,9 @@ impl<M: Model> Instance<M> {
 
     /// fmi2Set{Real,Integer,Boolean,String}: values are applied in order; the
     /// first refused one stops the call (that variable keeps its old value).
-    fn set_values<T: Copy>(
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    unsafe fn set_values<T: Copy>(
         &mut self,
         func: &str,
         ty: VarType,
@@ -540,28 +635,81 @@ impl<M: Model> Instance<M> {
         Fmi2Status::Ok
     }
 
-    pub fn set_real(&mut self, vr: *const Fmi2ValueReference, n: usize, values: *const Fmi2Real) -> Fmi2Status {
-        self.set_values("fmi2SetReal", VarType::Real, vr, n, values, |m, v, x, r| m.set_real(v, x, r))
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn set_real(
+        &mut self,
+        vr: *const Fmi2ValueReference,
+        n: usize,
+        values: *const Fmi2Real,
+    ) -> Fmi2Status {
+        // SAFETY: the pointers are passed on under this function's own contract.
+        unsafe {
+            self.set_values("fmi2SetReal", VarType::Real, vr, n, values, |m, v, x, r| {
+                m.set_real(v, x, r)
+            })
+        }
     }
 
-    pub fn set_integer(&mut self, vr: *const Fmi2ValueReference, n: usize, values: *const Fmi2Integer) -> Fmi2Status {
-        self.set_values("fmi2SetInteger", VarType::Integer, vr, n, values, |m, v, x, r| m.set_integer(v, x, r))
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn set_integer(
+        &mut self,
+        vr: *const Fmi2ValueReference,
+        n: usize,
+        values: *const Fmi2Integer,
+    ) -> Fmi2Status {
+        // SAFETY: the pointers are passed on under this function's own contract.
+        unsafe {
+            self.set_values(
+                "fmi2SetInteger",
+                VarType::Integer,
+                vr,
+                n,
+                values,
+                |m, v, x, r| m.set_integer(v, x, r),
+            )
+        }
     }
 
-    pub fn set_boolean(&mut self, vr: *const Fmi2ValueReference, n: usize, values: *const Fmi2Boolean) -> Fmi2Status {
-        self.set_values("fmi2SetBoolean", VarType::Boolean, vr, n, values, |m, v, x, r| {
-            m.set_boolean(v, x != 0, r)
-        })
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn set_boolean(
+        &mut self,
+        vr: *const Fmi2ValueReference,
+        n: usize,
+        values: *const Fmi2Boolean,
+    ) -> Fmi2Status {
+        // SAFETY: the pointers are passed on under this function's own contract.
+        unsafe {
+            self.set_values(
+                "fmi2SetBoolean",
+                VarType::Boolean,
+                vr,
+                n,
+                values,
+                |m, v, x, r| m.set_boolean(v, x != 0, r),
+            )
+        }
     }
 
-    pub fn set_string(&mut self, vr: *const Fmi2ValueReference, n: usize, values: *const Fmi2String) -> Fmi2Status {
-        self.set_values("fmi2SetString", VarType::String, vr, n, values, |m, v, p, r| {
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn set_string(
+        &mut self,
+        vr: *const Fmi2ValueReference,
+        n: usize,
+        values: *const Fmi2String,
+    ) -> Fmi2Status {
+        let set = |m: &mut M, v: &Variable, p: Fmi2String, r: bool| {
             // SAFETY: each value is null or NUL-terminated (FMI contract).
             match unsafe { c_text(p) } {
                 Some(s) => m.set_string(v, &s, r),
                 None => Err(format!("`{}`: the value is a NULL string", v.name)),
             }
-        })
+        };
+        // SAFETY: the pointers are passed on under this function's own contract.
+        unsafe { self.set_values("fmi2SetString", VarType::String, vr, n, values, set) }
     }
 
     pub fn do_step(&mut self, current: f64, h: f64) -> Fmi2Status {
@@ -572,7 +720,9 @@ impl<M: Model> Instance<M> {
             ));
         }
         if h <= 0.0 {
-            return self.fail(&format!("{func}: communicationStepSize must be > 0, got {h}"));
+            return self.fail(&format!(
+                "{func}: communicationStepSize must be > 0, got {h}"
+            ));
         }
         let tol = 1e-9 * self.time.abs().max(1.0);
         if (current - self.time).abs() > tol {
@@ -602,7 +752,13 @@ impl<M: Model> Instance<M> {
         }
     }
 
-    pub fn get_real_status(&mut self, kind: Fmi2StatusKind, value: *mut Fmi2Real) -> Fmi2Status {
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn get_real_status(
+        &mut self,
+        kind: Fmi2StatusKind,
+        value: *mut Fmi2Real,
+    ) -> Fmi2Status {
         if value.is_null() {
             return self.fail("fmi2GetRealStatus: value is NULL");
         }
@@ -616,7 +772,13 @@ impl<M: Model> Instance<M> {
         Fmi2Status::Ok
     }
 
-    pub fn get_boolean_status(&mut self, kind: Fmi2StatusKind, value: *mut Fmi2Boolean) -> Fmi2Status {
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn get_boolean_status(
+        &mut self,
+        kind: Fmi2StatusKind,
+        value: *mut Fmi2Boolean,
+    ) -> Fmi2Status {
         if value.is_null() {
             return self.fail("fmi2GetBooleanStatus: value is NULL");
         }
@@ -656,10 +818,15 @@ impl<M: Model> Instance<M> {
         let len = u64::from_le_bytes(u);
         u.copy_from_slice(&bytes[16..24]);
         if u64::from_le_bytes(u) != guid_hash::<M>() {
-            return Err("the state was saved by a different build of this FMU (GUID differs)".into());
+            return Err(
+                "the state was saved by a different build of this FMU (GUID differs)".into(),
+            );
         }
         if State::from_u8(bytes[24]).is_none() {
-            return Err(format!("bad FMI state byte {} in the serialized state", bytes[24]));
+            return Err(format!(
+                "bad FMI state byte {} in the serialized state",
+                bytes[24]
+            ));
         }
         usize::try_from(len).map_err(|_| format!("declared length {len} is too large"))
     }
@@ -669,13 +836,17 @@ impl<M: Model> Instance<M> {
             return Err(format!("{func}: FMUstate is NULL"));
         }
         if !self.saved.contains(&(s as usize)) {
-            return Err(format!("{func}: FMUstate was not created by this instance or was already freed"));
+            return Err(format!(
+                "{func}: FMUstate was not created by this instance or was already freed"
+            ));
         }
         // SAFETY: the address is in `saved`: a live Box<SavedState> owned by this instance.
         Ok(unsafe { &*(s as *const SavedState) })
     }
 
-    pub fn get_fmu_state(&mut self, out: *mut Fmi2FmuState) -> Fmi2Status {
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn get_fmu_state(&mut self, out: *mut Fmi2FmuState) -> Fmi2Status {
         let func = "fmi2GetFMUstate";
         if out.is_null() {
             return self.fail(&format!("{func}: FMUstate is NULL"));
@@ -697,7 +868,8 @@ impl<M: Model> Instance<M> {
             // SAFETY: `out` is non-null and writable (checked above).
             unsafe { *out = p };
         }
-        self.logger.event(&format!("{func}: state saved at t = {}", self.time));
+        self.logger
+            .event(&format!("{func}: state saved at t = {}", self.time));
         Fmi2Status::Ok
     }
 
@@ -722,11 +894,14 @@ impl<M: Model> Instance<M> {
         self.state = state;
         self.time = time;
         self.start_time = start;
-        self.logger.event(&format!("{func}: state restored, t = {time}"));
+        self.logger
+            .event(&format!("{func}: state restored, t = {time}"));
         Fmi2Status::Ok
     }
 
-    pub fn free_fmu_state(&mut self, s: *mut Fmi2FmuState) -> Fmi2Status {
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn free_fmu_state(&mut self, s: *mut Fmi2FmuState) -> Fmi2Status {
         let func = "fmi2FreeFMUstate";
         if s.is_null() {
             return self.fail(&format!("{func}: FMUstate is NULL"));
@@ -737,7 +912,9 @@ impl<M: Model> Instance<M> {
             return Fmi2Status::Ok;
         }
         if !self.saved.remove(&(p as usize)) {
-            return self.fail(&format!("{func}: FMUstate was not created by this instance or was already freed"));
+            return self.fail(&format!(
+                "{func}: FMUstate was not created by this instance or was already freed"
+            ));
         }
         // SAFETY: it was in `saved` (now removed): a Box<SavedState> freed exactly once.
         drop(unsafe { Box::from_raw(p as *mut SavedState) });
@@ -746,7 +923,13 @@ impl<M: Model> Instance<M> {
         Fmi2Status::Ok
     }
 
-    pub fn serialized_size(&mut self, s: Fmi2FmuState, size: *mut usize) -> Fmi2Status {
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn serialized_size(
+        &mut self,
+        s: Fmi2FmuState,
+        size: *mut usize,
+    ) -> Fmi2Status {
         let func = "fmi2SerializedFMUstateSize";
         if size.is_null() {
             return self.fail(&format!("{func}: size is NULL"));
@@ -760,7 +943,14 @@ impl<M: Model> Instance<M> {
         Fmi2Status::Ok
     }
 
-    pub fn serialize(&mut self, s: Fmi2FmuState, buf: *mut Fmi2Byte, size: usize) -> Fmi2Status {
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn serialize(
+        &mut self,
+        s: Fmi2FmuState,
+        buf: *mut Fmi2Byte,
+        size: usize,
+    ) -> Fmi2Status {
         let func = "fmi2SerializeFMUstate";
         let st = match self.saved_ref(func, s) {
             Ok(st) => st,
@@ -768,7 +958,9 @@ impl<M: Model> Instance<M> {
         };
         let n = st.bytes.len();
         if size < n {
-            return self.fail(&format!("{func}: buffer of {size} bytes is smaller than the state ({n} bytes)"));
+            return self.fail(&format!(
+                "{func}: buffer of {size} bytes is smaller than the state ({n} bytes)"
+            ));
         }
         if buf.is_null() {
             return self.fail(&format!("{func}: serializedState is NULL"));
@@ -779,16 +971,27 @@ impl<M: Model> Instance<M> {
         Fmi2Status::Ok
     }
 
-    pub fn deserialize(&mut self, buf: *const Fmi2Byte, size: usize, out: *mut Fmi2FmuState) -> Fmi2Status {
+    /// # Safety
+    /// Pointer arguments as the FMI 2.0 standard requires of the fmi2 function of the same name.
+    pub(crate) unsafe fn deserialize(
+        &mut self,
+        buf: *const Fmi2Byte,
+        size: usize,
+        out: *mut Fmi2FmuState,
+    ) -> Fmi2Status {
         let func = "fmi2DeSerializeFMUstate";
         if buf.is_null() || out.is_null() {
             return self.fail(&format!("{func}: serializedState or FMUstate is NULL"));
         }
         if size < STATE_HEADER {
-            return self.fail(&format!("{func}: {size} bytes is too short for a serialized state"));
+            return self.fail(&format!(
+                "{func}: {size} bytes is too short for a serialized state"
+            ));
         }
         if size > MAX_STATE_BYTES {
-            return self.fail(&format!("{func}: size {size} exceeds the limit of {MAX_STATE_BYTES} bytes"));
+            return self.fail(&format!(
+                "{func}: size {size} exceeds the limit of {MAX_STATE_BYTES} bytes"
+            ));
         }
         // SAFETY: the importer passes `size` >= STATE_HEADER readable bytes (FMI contract).
         let header = unsafe { std::slice::from_raw_parts(buf as *const u8, STATE_HEADER) };
@@ -797,7 +1000,9 @@ impl<M: Model> Instance<M> {
             Err(e) => return self.fail(&format!("{func}: {e}")),
         };
         if declared != size {
-            return self.fail(&format!("{func}: size = {size} but the state declares {declared} bytes"));
+            return self.fail(&format!(
+                "{func}: size = {size} but the state declares {declared} bytes"
+            ));
         }
         let mut bytes = Vec::new();
         if bytes.try_reserve_exact(size).is_err() {

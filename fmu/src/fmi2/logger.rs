@@ -30,7 +30,11 @@ pub fn to_cstring(text: &str) -> CString {
 }
 
 impl Logger {
-    pub fn new(callbacks: Option<Fmi2CallbackFunctions>, instance_name: &str, logging_on: bool) -> Self {
+    pub fn new(
+        callbacks: Option<Fmi2CallbackFunctions>,
+        instance_name: &str,
+        logging_on: bool,
+    ) -> Self {
         Logger {
             callbacks,
             instance_name: to_cstring(instance_name),
@@ -57,7 +61,10 @@ impl Logger {
                 Some(k) => enabled[k] = true,
                 None => {
                     let known: Vec<&str> = LOG_CATEGORIES.iter().map(|(n, _)| *n).collect();
-                    return Err(format!("unknown log category `{c}` (known: {})", known.join(", ")));
+                    return Err(format!(
+                        "unknown log category `{c}` (known: {})",
+                        known.join(", ")
+                    ));
                 }
             }
         }
@@ -71,7 +78,8 @@ impl Logger {
     fn category_enabled(&self, category: &str) -> bool {
         let k = LOG_CATEGORIES.iter().position(|(n, _)| *n == category);
         let all = LOG_CATEGORIES.iter().position(|(n, _)| *n == "logAll");
-        self.logging_on && (k.is_some_and(|k| self.enabled[k]) || all.is_some_and(|a| self.enabled[a]))
+        self.logging_on
+            && (k.is_some_and(|k| self.enabled[k]) || all.is_some_and(|a| self.enabled[a]))
     }
 
     fn emit(&self, status: Fmi2Status, category: &str, message: &str) {

@@ -140,8 +140,14 @@ impl ModelInfo {
 /// Log categories the FMU declares (and accepts in fmi2SetDebugLogging).
 pub const LOG_CATEGORIES: &[(&str, &str)] = &[
     ("logStatusWarning", "Warnings (always logged)"),
-    ("logStatusError", "Errors: bad values, illegal call sequences (always logged)"),
-    ("logEvents", "Instantiation, initialization, state save and restore"),
+    (
+        "logStatusError",
+        "Errors: bad values, illegal call sequences (always logged)",
+    ),
+    (
+        "logEvents",
+        "Instantiation, initialization, state save and restore",
+    ),
     ("logAll", "Every message, including per-step information"),
 ];
 

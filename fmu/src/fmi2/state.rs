@@ -84,7 +84,14 @@ pub const ENTER_INITIALIZATION_MODE: Mask = mask(&[Instantiated]);
 pub const EXIT_INITIALIZATION_MODE: Mask = mask(&[InitializationMode]);
 pub const TERMINATE: Mask = mask(&[StepComplete, StepFailed]);
 pub const RESET: Mask = ANY_BUT_FATAL;
-pub const GET_VALUES: Mask = mask(&[InitializationMode, StepComplete, StepFailed, StepCanceled, Terminated, Error]);
+pub const GET_VALUES: Mask = mask(&[
+    InitializationMode,
+    StepComplete,
+    StepFailed,
+    StepCanceled,
+    Terminated,
+    Error,
+]);
 pub const SET_VALUES: Mask = mask(&[Instantiated, InitializationMode, StepComplete]);
 /// Saving a state is refused in the error state (nothing sound to save).
 pub const GET_FMU_STATE: Mask = mask(&[
@@ -101,7 +108,8 @@ pub const FREE_FMU_STATE: Mask = ANY_BUT_FATAL;
 pub const SERIALIZE: Mask = ANY_BUT_FATAL;
 pub const GET_DIRECTIONAL_DERIVATIVE: Mask = GET_VALUES;
 pub const SET_REAL_INPUT_DERIVATIVES: Mask = SET_VALUES;
-pub const GET_REAL_OUTPUT_DERIVATIVES: Mask = mask(&[StepComplete, StepFailed, StepCanceled, Terminated, Error]);
+pub const GET_REAL_OUTPUT_DERIVATIVES: Mask =
+    mask(&[StepComplete, StepFailed, StepCanceled, Terminated, Error]);
 pub const DO_STEP: Mask = mask(&[StepComplete]);
 /// fmi2CancelStep is only legal while a step is pending; this FMU never
 /// returns fmi2Pending, so it is never legal.
@@ -113,7 +121,10 @@ pub fn check(func: &str, state: State, allowed: Mask) -> Result<(), String> {
     if allowed.contains(state) {
         Ok(())
     } else {
-        Err(format!("{func}: Illegal call sequence: not allowed in the {} state", state.name()))
+        Err(format!(
+            "{func}: Illegal call sequence: not allowed in the {} state",
+            state.name()
+        ))
     }
 }
 
@@ -128,7 +139,10 @@ mod tests {
         assert!(check("fmi2DoStep", StepComplete, DO_STEP).is_ok());
         assert!(check("fmi2DoStep", Terminated, DO_STEP).is_err());
         let msg = check("fmi2DoStep", Terminated, DO_STEP).unwrap_err();
-        assert!(msg.contains("Illegal call sequence") && msg.contains("terminated"), "{msg}");
+        assert!(
+            msg.contains("Illegal call sequence") && msg.contains("terminated"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -146,7 +160,14 @@ mod tests {
 
     #[test]
     fn fatal_allows_nothing_and_error_allows_recovery() {
-        for m in [ANY_BUT_FATAL, GET_VALUES, SET_VALUES, DO_STEP, RESET, SET_FMU_STATE] {
+        for m in [
+            ANY_BUT_FATAL,
+            GET_VALUES,
+            SET_VALUES,
+            DO_STEP,
+            RESET,
+            SET_FMU_STATE,
+        ] {
             assert!(!m.contains(Fatal));
         }
         assert!(RESET.contains(Error));
@@ -158,7 +179,16 @@ mod tests {
 
     #[test]
     fn state_bytes_round_trip() {
-        for s in [Instantiated, InitializationMode, StepComplete, StepFailed, StepCanceled, Terminated, Error, Fatal] {
+        for s in [
+            Instantiated,
+            InitializationMode,
+            StepComplete,
+            StepFailed,
+            StepCanceled,
+            Terminated,
+            Error,
+            Fatal,
+        ] {
             assert_eq!(State::from_u8(s as u8), Some(s));
         }
         assert_eq!(State::from_u8(0), None);

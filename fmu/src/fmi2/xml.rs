@@ -44,7 +44,14 @@ pub fn guid(info: &ModelInfo) -> String {
     let a = fnv1a(text.as_bytes(), seed);
     let b = fnv1a(text.as_bytes(), a ^ 0x9e3779b97f4a7c15);
     let hex = format!("{a:016x}{b:016x}");
-    format!("{{{}-{}-{}-{}-{}}}", &hex[0..8], &hex[8..12], &hex[12..16], &hex[16..20], &hex[20..32])
+    format!(
+        "{{{}-{}-{}-{}-{}}}",
+        &hex[0..8],
+        &hex[8..12],
+        &hex[12..16],
+        &hex[16..20],
+        &hex[20..32]
+    )
 }
 
 /// The complete `modelDescription.xml`.
@@ -77,12 +84,21 @@ fn model_description_with_guid(info: &ModelInfo, guid: &str) -> String {
                 let _ = write!(base, r#" {name}="{e}""#);
             }
         }
-        let _ = writeln!(x, r#"    <Unit name="{}"><BaseUnit{base}/></Unit>"#, escape(u.name));
+        let _ = writeln!(
+            x,
+            r#"    <Unit name="{}"><BaseUnit{base}/></Unit>"#,
+            escape(u.name)
+        );
     }
     let _ = writeln!(x, "  </UnitDefinitions>");
     let _ = writeln!(x, "  <LogCategories>");
     for (name, descr) in LOG_CATEGORIES {
-        let _ = writeln!(x, r#"    <Category name="{}" description="{}"/>"#, escape(name), escape(descr));
+        let _ = writeln!(
+            x,
+            r#"    <Category name="{}" description="{}"/>"#,
+            escape(name),
+            escape(descr)
+        );
     }
     let _ = writeln!(x, "  </LogCategories>");
     let (t0, t1, h) = info.default_experiment;
