@@ -275,6 +275,18 @@ impl Values {
         }
     }
 
+    fn real(&self, vr: u32) -> Option<f64> {
+        Some(match vr {
+            VR_POUR_RATE => self.pour_rate,
+            VR_YIELD_STRESS => self.yield_stress,
+            VR_PLASTIC_VISCOSITY => self.plastic_viscosity,
+            VR_DENSITY => self.density,
+            VR_BETA => self.beta,
+            VR_PARTICLE_SPACING => self.particle_spacing,
+            _ => return None,
+        })
+    }
+
     fn real_mut(&mut self, vr: u32) -> Option<&mut f64> {
         Some(match vr {
             VR_POUR_RATE => &mut self.pour_rate,
@@ -415,13 +427,10 @@ impl Model for ConcreteMps {
             VR_POURED_VOLUME => o.poured_volume_m3,
             VR_UNYIELDED_FRACTION => o.unyielded_fraction,
             VR_FRONT_VELOCITY => o.front_velocity_m_s,
-            vr => {
-                let mut v = self.values.clone();
-                match v.real_mut(vr) {
-                    Some(x) => *x,
-                    None => return Err(format!("no Real value for `{}`", var.name)),
-                }
-            }
+            vr => match self.values.real(vr) {
+                Some(x) => x,
+                None => return Err(format!("no Real value for `{}`", var.name)),
+            },
         })
     }
 

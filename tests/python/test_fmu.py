@@ -267,6 +267,14 @@ def test_reset_returns_to_instantiated(fmu_slave):
 # ---------------------------------------------------------------- step sizes
 
 
+def test_nonzero_start_time(fmu_slave):
+    s = fmu_slave()
+    s.init(start=100.0, **coarse())
+    s.advance(101.0, 0.1)
+    assert s.fmu.getRealStatus(fmi2LastSuccessfulTime) == pytest.approx(101.0)
+    assert math.isclose(s.get("poured_volume"), 1.0 * RATE, rel_tol=0.01)
+
+
 def test_huge_and_tiny_communication_steps(fmu_slave):
     big = fmu_slave("big")
     big.init(**coarse())
