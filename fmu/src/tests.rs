@@ -489,3 +489,22 @@ fn fmu_state_round_trip_and_bad_blobs() {
         // st2 left for fmi2FreeInstance to free
     }
 }
+
+#[test]
+fn absurd_lengths_are_refused_without_allocating() {
+    let i = Inst::new();
+    assert_eq!(i.init(), Fmi2Status::Ok);
+    let vr = [VR_FLOW_DISTANCE; 4];
+    let mut out = [0.0f64; 4];
+    // SAFETY: the lengths are refused before any slice is formed or memory read.
+    unsafe {
+        assert_eq!(
+            fmi2GetReal(i.0, vr.as_ptr(), usize::MAX, out.as_mut_ptr()),
+            Fmi2Status::Error
+        );
+        assert_eq!(
+            fmi2SetDebugLogging(i.0, 1, usize::MAX, [std::ptr::null()].as_ptr()),
+            Fmi2Status::Error
+        );
+    }
+}

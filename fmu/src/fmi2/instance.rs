@@ -82,15 +82,21 @@ unsafe fn c_text(p: *const c_char) -> Option<String> {
     }
 }
 
+/// Whether n values of T can form a slice at all (n * size_of::<T>() <= isize::MAX).
+fn length_ok<T>(n: usize) -> bool {
+    n <= isize::MAX as usize / std::mem::size_of::<T>().max(1)
+}
+
 /// A slice from an (array, length) argument pair: empty for n = 0 (the
-/// pointer may then be null), None for a null pointer with n > 0.
+/// pointer may then be null), None for a null pointer with n > 0 or a length
+/// no array can have.
 ///
 /// # Safety
 /// A non-null `p` must point to `n` readable values of T (the FMI contract).
 unsafe fn arg_slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
     if n == 0 {
         Some(&[])
-    } else if p.is_null() {
+    } else if p.is_null() || !length_ok::<T>(n) {
         None
     } else {
         // SAFETY: non-null and the caller guarantees n elements.
@@ -105,7 +111,7 @@ unsafe fn arg_slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
 unsafe fn arg_slice_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
     if n == 0 {
         Some(&mut [])
-    } else if p.is_null() {
+    } else if p.is_null() || !length_ok::<T>(n) {
         None
     } else {
         // SAFETY: non-null, and the caller guarantees n writable, unaliased elements.
@@ -358,9 +364,9 @@ impl<M: Model> Instance<M> {
     ) -> Fmi2Status {
         // SAFETY: the importer passes n category pointers (FMI contract).
         let Some(cats) = (unsafe { arg_slice(categories, n) }) else {
-            return self.fail("fmi2SetDebugLogging: categories is NULL but nCategories > 0");
+            return self.fail("fmi2SetDebugLogging: categories is NULL (or nCategories is absurd) with nCategories > 0");
         };
-        let mut names = Vec::with_capacity(cats.len());
+        let mut names = Vec::new();
         for (k, p) in cats.iter().enumerate() {
             // SAFETY: each entry is null or NUL-terminated (FMI contract).
             match unsafe { c_text(*p) } {
@@ -494,11 +500,15 @@ impl<M: Model> Instance<M> {
     ) -> Fmi2Status {
         // SAFETY: the importer passes n value references (FMI contract).
         let Some(vrs) = (unsafe { arg_slice(vr, n) }) else {
-            return self.fail(&format!("{func}: vr is NULL but nvr = {n}"));
+            return self.fail(&format!(
+                "{func}: vr is NULL (or nvr is absurd) with nvr = {n}"
+            ));
         };
         // SAFETY: the importer passes room for n values, distinct from vr (FMI contract).
         let Some(out) = (unsafe { arg_slice_mut(out, n) }) else {
-            return self.fail(&format!("{func}: value is NULL but nvr = {n}"));
+            return self.fail(&format!(
+                "{func}: value is NULL (or nvr is absurd) with nvr = {n}"
+            ));
         };
         for (k, r) in vrs.iter().enumerate() {
             let v = match self.lookup(func, *r, ty) {
@@ -573,13 +583,17 @@ impl<M: Model> Instance<M> {
         let func = "fmi2GetString";
         // SAFETY: as in get_values.
         let Some(vrs) = (unsafe { arg_slice(vr, n) }) else {
-            return self.fail(&format!("{func}: vr is NULL but nvr = {n}"));
+            return self.fail(&format!(
+                "{func}: vr is NULL (or nvr is absurd) with nvr = {n}"
+            ));
         };
         // SAFETY: as in get_values.
         let Some(out) = (unsafe { arg_slice_mut(out, n) }) else {
-            return self.fail(&format!("{func}: value is NULL but nvr = {n}"));
+            return self.fail(&format!(
+                "{func}: value is NULL (or nvr is absurd) with nvr = {n}"
+            ));
         };
-        let mut strings = Vec::with_capacity(n);
+        let mut strings = Vec::new();
         for r in vrs {
             let v = match self.lookup(func, *r, VarType::String) {
                 Ok(v) => v,
@@ -613,11 +627,15 @@ impl<M: Model> Instance<M> {
     ) -> Fmi2Status {
         // SAFETY: the importer passes n value references (FMI contract).
         let Some(vrs) = (unsafe { arg_slice(vr, n) }) else {
-            return self.fail(&format!("{func}: vr is NULL but nvr = {n}"));
+            return self.fail(&format!(
+                "{func}: vr is NULL (or nvr is absurd) with nvr = {n}"
+            ));
         };
         // SAFETY: the importer passes n values (FMI contract).
         let Some(vals) = (unsafe { arg_slice(values, n) }) else {
-            return self.fail(&format!("{func}: value is NULL but nvr = {n}"));
+            return self.fail(&format!(
+                "{func}: value is NULL (or nvr is absurd) with nvr = {n}"
+            ));
         };
         for (r, x) in vrs.iter().zip(vals) {
             let v = match self.lookup(func, *r, ty) {
