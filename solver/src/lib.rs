@@ -17,6 +17,10 @@
 //! println!("L-flow after 2 s: {:.3} m", sim.observables().flow_distance_m);
 //! ```
 
+// Numeric kernels index several parallel arrays by one particle index; the
+// iterator form clippy suggests would obscure that.
+#![allow(clippy::needless_range_loop)]
+
 #[cfg(feature = "cli")]
 pub mod cli;
 pub mod error;

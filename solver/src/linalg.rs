@@ -170,7 +170,7 @@ impl Cg {
             it += 1;
             a.mul(&self.p, &mut self.q);
             let pq = dot(&self.p, &self.q);
-            if !(pq > 0.0) {
+            if pq.is_nan() || pq <= 0.0 {
                 break;
             }
             let alpha = rz / pq;

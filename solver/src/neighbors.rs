@@ -39,7 +39,7 @@ impl<const D: usize> Grid<D> {
         let mut c = [0usize; D];
         for k in 0..D {
             let f = (x[k] - self.origin[k]) / self.cell;
-            if !(f >= 0.0) || f >= self.dims[k] as f64 {
+            if f.is_nan() || f < 0.0 || f >= self.dims[k] as f64 {
                 return None;
             }
             c[k] = f as usize;

@@ -396,7 +396,7 @@ mod tests {
         assert_eq!(b.particles.n_fluid(), 432);
         assert!(b.particles.n_wall > 0 && b.particles.n_dummy > 0);
         // The gate's particles exist and are walls next to the fluid.
-        assert!(b.particles.gate.iter().any(|g| *g == 0));
+        assert!(b.particles.gate.contains(&0));
         // No wall particle on the outside of the back wall (x < -0.1).
         assert!(b.particles.pos.iter().all(|x| x[0] > -0.1));
         // Every fluid particle has its nearest wall at least ~l0 away.

@@ -360,7 +360,7 @@ impl<const D: usize> Solver<D> {
         self.open_due_gates();
         let natural = self.natural_dt();
         let dt = natural.min(limit);
-        if !(dt > 0.0) || !dt.is_finite() {
+        if dt.is_nan() || dt <= 0.0 || !dt.is_finite() {
             return Err(SimError::Diverged {
                 time: self.time,
                 reason: format!("time step is {dt}"),

@@ -352,10 +352,8 @@ pub(super) fn validate(s: &Scene) -> R {
             ..s.clone()
         };
         let (a, b) = scene_bounds(&tmp);
-        for k in 0..d {
-            wl[k] = a[k];
-            wh[k] = b[k];
-        }
+        wl.copy_from_slice(&a[..d]);
+        wh.copy_from_slice(&b[..d]);
         for (i, f) in s.fluid.iter().enumerate() {
             inside(&format!("fluid[{i}]"), f, &wl, &wh)?;
         }

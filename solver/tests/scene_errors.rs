@@ -1,0 +1,152 @@
+//! A scene with an error is refused with a message that names the field.
+
+use concrete_mps::scene::{builtin_names, builtin_text};
+use concrete_mps::{Scene, SceneError, Simulation};
+
+fn lflow_with(from: &str, to: &str) -> Result<Scene, SceneError> {
+    let text = builtin_text("lflow").unwrap();
+    assert!(
+        text.contains(from),
+        "fixture text `{from}` not in lflow.toml"
+    );
+    Scene::from_toml_str(&text.replacen(from, to, 1))
+}
+
+fn field_of(e: SceneError) -> String {
+    match e {
+        SceneError::Invalid { field, .. } => field,
+        other => panic!("expected an Invalid error, got {other}"),
+    }
+}
+
+#[test]
+fn every_builtin_parses_and_builds() {
+    for name in builtin_names() {
+        let scene =
+            Scene::builtin(name).unwrap_or_else(|| panic!("built-in {name} does not parse"));
+        assert_eq!(scene.name, name);
+        let sim = Simulation::from_scene(&scene).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let o = sim.observables();
+        assert!(
+            o.particle_count > 0 || scene.inlet.is_some(),
+            "{name} has no fluid"
+        );
+        assert!(sim.wall_particle_count() > 0, "{name} has no walls");
+    }
+}
+
+#[test]
+fn physically_impossible_values_name_their_field() {
+    let cases = [
+        (
+            "plastic_viscosity = 50.0",
+            "plastic_viscosity = -1.0",
+            "material.plastic_viscosity",
+        ),
+        ("density = 2300.0", "density = 0.0", "material.density"),
+        (
+            "yield_stress = 125.0",
+            "yield_stress = -5.0",
+            "material.yield_stress",
+        ),
+        ("beta = 0.02", "beta = 0.0", "material.beta"),
+        (
+            "particle_spacing = 0.008333333333333333",
+            "particle_spacing = 0.0",
+            "particle_spacing",
+        ),
+        ("dimension = 2", "dimension = 4", "dimension"),
+        ("gravity = [0.0, -9.81]", "gravity = [0.0]", "gravity"),
+        ("end_time = 10.0", "end_time = -1.0", "time.end_time"),
+        ("courant = 0.2", "courant = 5.0", "time.courant"),
+        ("max = [0.1, 0.3]", "max = [0.1, 0.9]", "fluid[0]"),
+        ("origin = 0.1 ", "origin = nan ", "observe.origin"),
+        ("min = [0.1, 0.15]", "min = [0.2, 0.15]", "walls[3].max"),
+    ];
+    for (from, to, field) in cases {
+        let err = lflow_with(from, to).expect_err(to);
+        let msg = err.to_string();
+        assert_eq!(field_of(err), field, "for `{to}`: {msg}");
+        assert!(msg.contains(field), "message must name the field: {msg}");
+    }
+}
+
+#[test]
+fn syntax_and_type_errors_give_line_and_field() {
+    // wrong type
+    let err = lflow_with("yield_stress = 125.0", "yield_stress = \"a lot\"").unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, SceneError::Parse(_)));
+    assert!(
+        msg.contains("yield_stress") && msg.contains("line"),
+        "{msg}"
+    );
+    // unknown field (a typo)
+    let msg = lflow_with("beta = 0.02", "betta = 0.02")
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("betta"), "{msg}");
+    // truncated file
+    let text = builtin_text("lflow").unwrap();
+    for cut in [10, 200, text.len() / 2, text.len() - 30] {
+        let r = Scene::from_toml_str(&text[..cut]);
+        assert!(r.is_err(), "truncated at {cut} bytes must be refused");
+    }
+}
+
+#[test]
+fn absurd_size_is_refused_before_allocating() {
+    let t0 = std::time::Instant::now();
+    let err = lflow_with(
+        "particle_spacing = 0.008333333333333333",
+        "particle_spacing = 1e-7",
+    )
+    .unwrap_err();
+    assert_eq!(field_of(err), "particle_spacing");
+    assert!(t0.elapsed().as_secs_f64() < 1.0);
+}
+
+#[test]
+fn unknown_scene_is_named() {
+    let msg = Scene::load("no-such-scene").unwrap_err().to_string();
+    assert!(msg.contains("no-such-scene"), "{msg}");
+}
+
+#[test]
+fn bad_api_values_are_refused_and_state_kept() {
+    let mut sim = Simulation::from_scene(&Scene::builtin("lflow").unwrap()).unwrap();
+    let before = sim.snapshot();
+    for (tau, eta, name) in [
+        (f64::NAN, 50.0, "yield_stress"),
+        (-1.0, 50.0, "yield_stress"),
+        (125.0, 0.0, "plastic_viscosity"),
+        (125.0, f64::INFINITY, "plastic_viscosity"),
+    ] {
+        let msg = sim.set_rheology(tau, eta).unwrap_err().to_string();
+        assert!(msg.contains(name), "{msg}");
+    }
+    assert!(sim
+        .set_density(-3.0)
+        .unwrap_err()
+        .to_string()
+        .contains("density"));
+    assert!(sim.set_beta(0.0).unwrap_err().to_string().contains("beta"));
+    // lflow has no inlet: a positive pour rate is refused, 0 is fine
+    assert!(sim
+        .set_pour_rate(1e-3)
+        .unwrap_err()
+        .to_string()
+        .contains("pour_rate"));
+    assert!(sim
+        .set_pour_rate(-1.0)
+        .unwrap_err()
+        .to_string()
+        .contains("pour_rate"));
+    assert!(sim.set_pour_rate(0.0).is_ok());
+    assert!(sim.advance_to(f64::NAN).is_err());
+    assert_eq!(
+        sim.snapshot(),
+        before,
+        "refused values must leave the state unchanged"
+    );
+}
