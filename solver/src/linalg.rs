@@ -37,6 +37,8 @@ impl Csr {
             for i in lo..hi {
                 let before = entries.len();
                 diag.push(row(i, &mut entries));
+                // sorted columns: the incomplete Cholesky factor needs them
+                entries[before..].sort_unstable_by_key(|e| e.0);
                 counts.push((entries.len() - before) as u32);
             }
             (diag, counts, entries)
@@ -70,10 +72,10 @@ impl Csr {
 
     #[inline]
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
-        let mut s = self.diag[i] * x[i];
         let (a, b) = (self.row_ptr[i] as usize, self.row_ptr[i + 1] as usize);
-        for k in a..b {
-            s += self.val[k] * x[self.col[k] as usize];
+        let mut s = self.diag[i] * x[i];
+        for (v, c) in self.val[a..b].iter().zip(&self.col[a..b]) {
+            s += v * x[*c as usize];
         }
         s
     }
@@ -81,6 +83,124 @@ impl Csr {
     /// y = A x
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         par::fill(y, |i| self.row_dot(i, x));
+    }
+}
+
+/// Block incomplete Cholesky IC(0) preconditioner: the rows are cut into fixed
+/// blocks of `par::CHUNK` (particles are sorted by cell, so a block is a compact
+/// patch of space); within a block `A ~ L L^T` on A's own sparsity, couplings
+/// between blocks are dropped. Blocks factor and solve in parallel, and the
+/// result does not depend on the thread count.
+#[derive(Debug, Clone, Default)]
+pub struct BlockIc {
+    /// Strictly lower entries of L per row (columns ascending), CSR.
+    row_ptr: Vec<u32>,
+    col: Vec<u32>,
+    val: Vec<f64>,
+    diag: Vec<f64>,
+}
+
+type IcBlock = (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>);
+
+impl BlockIc {
+    pub fn factor(a: &Csr) -> BlockIc {
+        let n = a.rows();
+        let blocks = n.div_ceil(par::CHUNK);
+        let factor_block = |b: usize| -> IcBlock {
+            let lo = b * par::CHUNK;
+            let hi = (lo + par::CHUNK).min(n);
+            let mut ptr = vec![0u32; hi - lo + 1];
+            let mut col: Vec<u32> = Vec::new();
+            let mut val: Vec<f64> = Vec::new();
+            let mut diag = vec![0.0; hi - lo];
+            for i in lo..hi {
+                let (s, e) = (a.row_ptr[i] as usize, a.row_ptr[i + 1] as usize);
+                let start = col.len();
+                for k in s..e {
+                    let j = a.col[k] as usize;
+                    if j >= lo && j < i {
+                        // L_ij = (A_ij - sum_m L_im L_jm) / L_jj over common columns m < j
+                        let (js, je) = (ptr[j - lo] as usize, ptr[j - lo + 1] as usize);
+                        let mut sum = 0.0;
+                        let (mut p, mut q) = (start, js);
+                        while p < col.len() && q < je {
+                            match col[p].cmp(&col[q]) {
+                                std::cmp::Ordering::Less => p += 1,
+                                std::cmp::Ordering::Greater => q += 1,
+                                std::cmp::Ordering::Equal => {
+                                    sum += val[p] * val[q];
+                                    p += 1;
+                                    q += 1;
+                                }
+                            }
+                        }
+                        col.push(j as u32);
+                        val.push((a.val[k] - sum) / diag[j - lo]);
+                    }
+                }
+                let sq: f64 = val[start..].iter().map(|v| v * v).sum();
+                let d = a.diag[i] - sq;
+                // A is a diagonally dominant M-matrix, so d > 0; guard anyway.
+                diag[i - lo] = if d > 1e-12 * a.diag[i].abs() {
+                    d.sqrt()
+                } else {
+                    a.diag[i].abs().sqrt().max(1e-150)
+                };
+                ptr[i - lo + 1] = col.len() as u32;
+            }
+            (ptr, col, val, diag)
+        };
+        let parts: Vec<IcBlock> = if n < par::SERIAL_BELOW {
+            (0..blocks).map(factor_block).collect()
+        } else {
+            (0..blocks).into_par_iter().map(factor_block).collect()
+        };
+        let mut ic = BlockIc {
+            row_ptr: vec![0],
+            ..Default::default()
+        };
+        for (ptr, col, val, diag) in parts {
+            let base = *ic.row_ptr.last().unwrap_or(&0);
+            ic.row_ptr.extend(ptr[1..].iter().map(|p| p + base));
+            ic.col.extend_from_slice(&col);
+            ic.val.extend_from_slice(&val);
+            ic.diag.extend_from_slice(&diag);
+        }
+        ic
+    }
+
+    /// z = (L L^T)^-1 r, block by block.
+    pub fn apply(&self, r: &[f64], z: &mut [f64]) {
+        let n = self.diag.len();
+        let solve = |b: usize, zb: &mut [f64]| {
+            let lo = b * par::CHUNK;
+            let hi = lo + zb.len();
+            for i in lo..hi {
+                let (s, e) = (self.row_ptr[i] as usize, self.row_ptr[i + 1] as usize);
+                let mut acc = r[i];
+                for k in s..e {
+                    acc -= self.val[k] * zb[self.col[k] as usize - lo];
+                }
+                zb[i - lo] = acc / self.diag[i];
+            }
+            for i in (lo..hi).rev() {
+                let zi = zb[i - lo] / self.diag[i];
+                zb[i - lo] = zi;
+                let (s, e) = (self.row_ptr[i] as usize, self.row_ptr[i + 1] as usize);
+                for k in s..e {
+                    zb[self.col[k] as usize - lo] -= self.val[k] * zi;
+                }
+            }
+        };
+        if n < par::SERIAL_BELOW {
+            for (b, zb) in z.chunks_mut(par::CHUNK).enumerate() {
+                solve(b, zb);
+            }
+        } else {
+            z.par_chunks_mut(par::CHUNK)
+                .enumerate()
+                .for_each(|(b, zb)| solve(b, zb));
+        }
     }
 }
 
@@ -101,6 +221,9 @@ pub struct Cg {
     p: Vec<f64>,
     q: Vec<f64>,
     inv_diag: Vec<f64>,
+    /// Use the block IC(0) preconditioner (else Jacobi).
+    pub incomplete_cholesky: bool,
+    ic: BlockIc,
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -108,6 +231,22 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 impl Cg {
+    pub fn with_incomplete_cholesky() -> Cg {
+        Cg {
+            incomplete_cholesky: true,
+            ..Default::default()
+        }
+    }
+
+    fn precondition(&mut self) {
+        if self.incomplete_cholesky {
+            self.ic.apply(&self.r, &mut self.z);
+        } else {
+            let (r, inv) = (&self.r, &self.inv_diag);
+            par::fill(&mut self.z, |i| r[i] * inv[i]);
+        }
+    }
+
     /// Solve A x = b for symmetric positive definite A, starting from the given x
     /// (warm start). Stops at ||r|| <= tol ||b|| or after `max_iter` iterations.
     pub fn solve(
@@ -137,14 +276,18 @@ impl Cg {
                 converged: true,
             };
         }
-        par::fill(&mut self.inv_diag, |i| {
-            let d = a.diag[i];
-            if d != 0.0 {
-                1.0 / d
-            } else {
-                1.0
-            }
-        });
+        if self.incomplete_cholesky {
+            self.ic = BlockIc::factor(a);
+        } else {
+            par::fill(&mut self.inv_diag, |i| {
+                let d = a.diag[i];
+                if d != 0.0 {
+                    1.0 / d
+                } else {
+                    1.0
+                }
+            });
+        }
         // r = b - A x
         a.mul(x, &mut self.q);
         {
@@ -159,10 +302,7 @@ impl Cg {
                 converged: true,
             };
         }
-        {
-            let (r, inv) = (&self.r, &self.inv_diag);
-            par::fill(&mut self.z, |i| r[i] * inv[i]);
-        }
+        self.precondition();
         self.p.copy_from_slice(&self.z);
         let mut rz = dot(&self.r, &self.z);
         let mut it = 0;
@@ -184,10 +324,7 @@ impl Cg {
             if res <= tol * b_norm {
                 break;
             }
-            {
-                let (r, inv) = (&self.r, &self.inv_diag);
-                par::fill(&mut self.z, |i| r[i] * inv[i]);
-            }
+            self.precondition();
             let rz_new = dot(&self.r, &self.z);
             let beta = rz_new / rz;
             rz = rz_new;
@@ -250,5 +387,12 @@ mod tests {
         // warm start from the solution: zero iterations
         let st2 = cg.solve(&a, &b, &mut x, 1e-10, 10);
         assert_eq!(st2.iterations, 0);
+        // incomplete Cholesky: same answer, fewer iterations
+        let mut ic = Cg::with_incomplete_cholesky();
+        let mut y = vec![0.0; n];
+        let st3 = ic.solve(&a, &b, &mut y, 1e-12, 10 * n);
+        assert!(st3.converged && st3.iterations < st.iterations, "{st3:?} vs {st:?}");
+        let err = y.iter().zip(&x_true).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(err < 1e-8, "max error {err}");
     }
 }

@@ -158,8 +158,8 @@ impl<const D: usize> Solver<D> {
             surface: Vec::new(),
             gdot_raw: Vec::new(),
             gdot_smooth: Vec::new(),
-            visc_cg: Cg::default(),
-            ppe_cg: Cg::default(),
+            visc_cg: Cg::with_incomplete_cholesky(),
+            ppe_cg: Cg::with_incomplete_cholesky(),
             phase_times: PhaseTimes::default(),
         };
         solver.open_due_gates();
