@@ -1,0 +1,468 @@
+//! `concrete-mps-node run`: simulate, publish, record.
+
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::sync::mpsc;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use concrete_mps::record::msgs::Float64;
+use concrete_mps::record::{FrameEncoder, Recorder, Topic};
+use concrete_mps::{Scene, Simulation};
+use ros2_client::{NodeOptions, ParameterValue};
+
+use crate::ros::{qos, stop_flag, RosNode, TopicPublishers};
+
+/// Settings of a run (from the command line).
+#[derive(Debug, Clone)]
+pub struct RunArgs {
+    pub scene: String,
+    pub mcap: Option<PathBuf>,
+    /// Simulated seconds to run (None: until Ctrl-C / SIGTERM).
+    pub duration: Option<f64>,
+    /// Frames per wall-clock second.
+    pub rate: f64,
+    /// Simulated seconds per wall-clock second.
+    pub realtime_factor: f64,
+    pub frame_id: String,
+    /// Seconds to wait for a subscriber on /concrete/particles before starting.
+    pub wait_for_subscriber: f64,
+    /// Print one JSON line of timings per frame to stderr.
+    pub verbose: bool,
+}
+
+/// A parameter value as the node wants it, or the reason it is refused.
+fn check_parameter(name: &str, value: &ParameterValue) -> Result<(), String> {
+    let positive = |what: &str, v: f64, allow_zero: bool| -> Result<(), String> {
+        if !v.is_finite() {
+            Err(format!("{name} must be a finite number, got {v} ({what})"))
+        } else if v < 0.0 || (!allow_zero && v == 0.0) {
+            Err(format!(
+                "{name} must be {} {what}, got {v}",
+                if allow_zero { ">= 0" } else { "> 0" }
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let number = |v: &ParameterValue| -> Result<f64, String> {
+        match v {
+            ParameterValue::Double(d) => Ok(*d),
+            ParameterValue::Integer(i) => Ok(*i as f64),
+            other => Err(format!("{name} must be a double, got {other:?}")),
+        }
+    };
+    match name {
+        "yield_stress" => positive("Pa", number(value)?, true),
+        "plastic_viscosity" => positive("Pa s", number(value)?, false),
+        "density" => positive("kg/m3", number(value)?, false),
+        "publish_rate" => {
+            let v = number(value)?;
+            positive("Hz", v, false)?;
+            if v > 1000.0 {
+                return Err(format!("publish_rate must be <= 1000 Hz, got {v}"));
+            }
+            Ok(())
+        }
+        "realtime_factor" => positive("(simulated s per wall s)", number(value)?, false),
+        "frame_id" => match value {
+            ParameterValue::String(s) if !s.is_empty() && !s.chars().any(char::is_control) => {
+                Ok(())
+            }
+            ParameterValue::String(_) => {
+                Err("frame_id must be a non-empty string without control characters".into())
+            }
+            other => Err(format!("frame_id must be a string, got {other:?}")),
+        },
+        "scene" => match value {
+            ParameterValue::String(s) => Scene::load(s)
+                .map(|_| ())
+                .map_err(|e| format!("scene: {e}")),
+            other => Err(format!("scene must be a string, got {other:?}")),
+        },
+        _ => Ok(()),
+    }
+}
+
+fn as_f64(v: &ParameterValue) -> Option<f64> {
+    match v {
+        ParameterValue::Double(d) => Some(*d),
+        ParameterValue::Integer(i) => Some(*i as f64),
+        _ => None,
+    }
+}
+
+/// Timings of a run, printed as one JSON line at the end.
+#[derive(Debug, Default)]
+struct Stats {
+    frames: u64,
+    late_frames: u64,
+    max_points: usize,
+    sim_s: f64,
+    encode_s: f64,
+    publish_s: f64,
+    publish_max_s: f64,
+    record_s: f64,
+}
+
+pub fn run(args: RunArgs) -> Result<(), String> {
+    let scene = Scene::load(&args.scene).map_err(|e| e.to_string())?;
+    let mut sim = Simulation::from_scene(&scene).map_err(|e| e.to_string())?;
+    for (name, v) in [
+        ("rate", args.rate),
+        ("realtime factor", args.realtime_factor),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(format!(
+                "--{} must be a finite number > 0, got {v}",
+                name.replace(' ', "-")
+            ));
+        }
+    }
+    if let Some(d) = args.duration {
+        if !(d.is_finite() && d >= 0.0) {
+            return Err(format!("--duration must be a finite number >= 0, got {d}"));
+        }
+    }
+    // Open the recording first: a bad path fails before anything starts.
+    let mut recorder = match &args.mcap {
+        Some(p) => Some(Recorder::create(p, &args.frame_id).map_err(|e| e.to_string())?),
+        None => None,
+    };
+
+    let stop = stop_flag();
+    let (tx, rx) = mpsc::channel::<(String, ParameterValue)>();
+    let tx = Mutex::new(tx);
+    let m = &scene.material;
+    let options = NodeOptions::new()
+        .enable_rosout(false)
+        .declare_parameter("yield_stress", ParameterValue::Double(m.yield_stress))
+        .declare_parameter(
+            "plastic_viscosity",
+            ParameterValue::Double(m.plastic_viscosity),
+        )
+        .declare_parameter("density", ParameterValue::Double(m.density))
+        .declare_parameter("scene", ParameterValue::String(args.scene.clone()))
+        .declare_parameter("publish_rate", ParameterValue::Double(args.rate))
+        .declare_parameter("frame_id", ParameterValue::String(args.frame_id.clone()))
+        .declare_parameter(
+            "realtime_factor",
+            ParameterValue::Double(args.realtime_factor),
+        )
+        .parameter_validator(Box::new(check_parameter))
+        .parameter_set_action(Box::new(move |name, value| {
+            // The main loop applies the change before its next step.
+            if let Ok(tx) = tx.lock() {
+                let _ = tx.send((name.to_string(), value.clone()));
+            }
+            Ok(())
+        }));
+    let mut ros = RosNode::new(options)?;
+    let pubs = TopicPublishers::new(&mut ros)?;
+    let pour = ros.subscription::<Float64>(
+        "/concrete/pour_rate",
+        "std_msgs/msg/Float64",
+        &qos(true, false, 10),
+    )?;
+
+    let mut encoder = FrameEncoder::new(&args.frame_id);
+    let mut rate = args.rate;
+    let mut rtf = args.realtime_factor;
+    // Simulated time published = offset + time of the current simulation (a
+    // scene change restarts the simulation; the clock keeps going forward).
+    let mut offset_s = 0.0f64;
+    let stamp = |sim: &Simulation, offset_s: f64| secs_to_nanos(offset_s + sim.time());
+
+    let publish_walls = |sim: &Simulation,
+                         enc: &FrameEncoder,
+                         rec: &mut Option<Recorder>,
+                         t: u64|
+     -> Result<(), String> {
+        let walls = enc.encode_walls(sim, t).map_err(|e| e.to_string())?;
+        pubs.publish(Topic::Walls, &walls)?;
+        if let Some(r) = rec.as_mut() {
+            r.write_message(Topic::Walls, t, &walls)
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    };
+
+    if args.wait_for_subscriber > 0.0 {
+        let ok = ros.wait_for_subscriber(
+            pubs.get(Topic::Particles),
+            Duration::from_secs_f64(args.wait_for_subscriber),
+            &stop,
+        );
+        if !ok {
+            eprintln!(
+                "concrete-mps-node: no subscriber on /concrete/particles after {} s; starting anyway",
+                args.wait_for_subscriber
+            );
+        }
+    }
+    publish_walls(&sim, &encoder, &mut recorder, stamp(&sim, offset_s))?;
+    eprintln!(
+        "concrete-mps-node: node /{} running scene `{}` ({} particles, {}D), {} Hz, realtime factor {}",
+        crate::ros::NODE_NAME,
+        scene.name,
+        sim.observables().particle_count,
+        sim.dimension(),
+        rate,
+        rtf
+    );
+
+    let mut current: std::collections::BTreeMap<String, ParameterValue> = [
+        ("yield_stress", ParameterValue::Double(m.yield_stress)),
+        (
+            "plastic_viscosity",
+            ParameterValue::Double(m.plastic_viscosity),
+        ),
+        ("density", ParameterValue::Double(m.density)),
+        ("scene", ParameterValue::String(args.scene.clone())),
+        ("publish_rate", ParameterValue::Double(args.rate)),
+        ("frame_id", ParameterValue::String(args.frame_id.clone())),
+        (
+            "realtime_factor",
+            ParameterValue::Double(args.realtime_factor),
+        ),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let mut stats = Stats::default();
+    let mut next_wall = Instant::now();
+    let mut result = Ok(());
+    let end = args.duration;
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            eprintln!("concrete-mps-node: stopping (signal)");
+            break;
+        }
+        // Parameter changes (the store also reports the declared values once at start: skip unchanged ones).
+        while let Ok((name, value)) = rx.try_recv() {
+            if current.get(&name) == Some(&value) {
+                continue;
+            }
+            current.insert(name.clone(), value.clone());
+            match apply_parameter(&name, &value, &mut sim, &mut encoder, &mut rate, &mut rtf) {
+                Ok(()) if name != "scene" => {
+                    eprintln!("concrete-mps-node: parameter {name} = {value:?} applied")
+                }
+                Ok(()) => {}
+                Err(e) => eprintln!("concrete-mps-node: parameter {name}: {e}"),
+            }
+            if name == "scene" {
+                if let ParameterValue::String(s) = &value {
+                    match load_sim(s) {
+                        Ok(new_sim) => {
+                            offset_s += sim.time();
+                            sim = new_sim;
+                            if let Err(e) =
+                                publish_walls(&sim, &encoder, &mut recorder, stamp(&sim, offset_s))
+                            {
+                                eprintln!("concrete-mps-node: walls: {e}");
+                            }
+                            eprintln!("concrete-mps-node: scene `{s}` loaded");
+                        }
+                        Err(e) => eprintln!("concrete-mps-node: scene `{s}` refused: {e}"),
+                    }
+                }
+            }
+        }
+        // Pour rate messages: the last one wins; bad ones are reported and skipped.
+        loop {
+            match pour.take() {
+                Ok(Some((msg, _))) => {
+                    if let Err(e) = sim.set_pour_rate(msg.data) {
+                        eprintln!("concrete-mps-node: /concrete/pour_rate refused: {e}");
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    eprintln!("concrete-mps-node: /concrete/pour_rate: unreadable message: {e:?}");
+                }
+            }
+        }
+
+        let frame_dt = rtf / rate;
+        let mut target = sim.time() + frame_dt;
+        let mut last = false;
+        if let Some(d) = end {
+            if offset_s + target >= d - 1e-12 {
+                target = d - offset_s;
+                last = true;
+            }
+        }
+        let t0 = Instant::now();
+        if let Err(e) = sim.advance_to(target) {
+            result = Err(format!(
+                "simulation stopped at t = {:.4} s: {e}",
+                sim.time()
+            ));
+            break;
+        }
+        let t1 = Instant::now();
+        let frame = match encoder.encode_frame(&sim, stamp(&sim, offset_s)) {
+            Ok(f) => f,
+            Err(e) => {
+                result = Err(e.to_string());
+                break;
+            }
+        };
+        let t2 = Instant::now();
+        for (t, bytes) in [
+            (Topic::Particles, &frame.particles),
+            (Topic::FlowDistance, &frame.flow_distance),
+            (Topic::Clock, &frame.clock),
+        ] {
+            if let Err(e) = pubs.publish(t, bytes) {
+                eprintln!("concrete-mps-node: publish {}: {e}", t.name());
+            }
+        }
+        let t3 = Instant::now();
+        if let Some(r) = recorder.as_mut() {
+            if let Err(e) = r.write_encoded_frame(&frame) {
+                result = Err(e.to_string());
+                break;
+            }
+        }
+        let t4 = Instant::now();
+        stats.frames += 1;
+        stats.max_points = stats.max_points.max(frame.particle_count);
+        stats.sim_s += (t1 - t0).as_secs_f64();
+        stats.encode_s += (t2 - t1).as_secs_f64();
+        stats.publish_s += (t3 - t2).as_secs_f64();
+        stats.publish_max_s = stats.publish_max_s.max((t3 - t2).as_secs_f64());
+        stats.record_s += (t4 - t3).as_secs_f64();
+        if args.verbose {
+            eprintln!(
+                "{{\"frame\":{},\"t\":{:.4},\"points\":{},\"sim_ms\":{:.3},\"encode_ms\":{:.3},\"publish_ms\":{:.3},\"record_ms\":{:.3}}}",
+                stats.frames,
+                offset_s + sim.time(),
+                frame.particle_count,
+                1e3 * (t1 - t0).as_secs_f64(),
+                1e3 * (t2 - t1).as_secs_f64(),
+                1e3 * (t3 - t2).as_secs_f64(),
+                1e3 * (t4 - t3).as_secs_f64()
+            );
+        }
+        if last {
+            break;
+        }
+        // Pace to the wall clock; a frame that is late is counted, not skipped.
+        next_wall += Duration::from_secs_f64(1.0 / rate);
+        let now = Instant::now();
+        if now > next_wall {
+            stats.late_frames += 1;
+            if now - next_wall > Duration::from_secs_f64(1.0 / rate) {
+                next_wall = now;
+            }
+        } else {
+            while Instant::now() < next_wall && !stop.load(Ordering::Relaxed) {
+                std::thread::sleep((next_wall - Instant::now()).min(Duration::from_millis(20)));
+            }
+        }
+    }
+
+    if let Some(r) = recorder.take() {
+        match r.finish() {
+            Ok(s) => eprintln!(
+                "concrete-mps-node: wrote {} ({} messages, {} chunks)",
+                s.path.display(),
+                s.message_count,
+                s.chunk_count
+            ),
+            Err(e) => {
+                if result.is_ok() {
+                    result = Err(e.to_string());
+                }
+            }
+        }
+    }
+    // Give reliable readers a moment to get the last samples before the writers go.
+    std::thread::sleep(Duration::from_millis(300));
+    let n = stats.frames.max(1) as f64;
+    println!(
+        "{{\"frames\":{},\"late_frames\":{},\"sim_time_s\":{:.6},\"max_points\":{},\"flow_distance_m\":{:.6},\"sim_ms_mean\":{:.3},\"encode_ms_mean\":{:.3},\"publish_ms_mean\":{:.3},\"publish_ms_max\":{:.3},\"record_ms_mean\":{:.3}}}",
+        stats.frames,
+        stats.late_frames,
+        offset_s + sim.time(),
+        stats.max_points,
+        sim.observables().flow_distance_m,
+        1e3 * stats.sim_s / n,
+        1e3 * stats.encode_s / n,
+        1e3 * stats.publish_s / n,
+        1e3 * stats.publish_max_s,
+        1e3 * stats.record_s / n
+    );
+    drop(pubs);
+    drop(pour);
+    drop(ros);
+    result
+}
+
+fn load_sim(scene: &str) -> Result<Simulation, String> {
+    let scene = Scene::load(scene).map_err(|e| e.to_string())?;
+    Simulation::from_scene(&scene).map_err(|e| e.to_string())
+}
+
+fn secs_to_nanos(t: f64) -> u64 {
+    concrete_mps::record::msgs::secs_to_nanos(t)
+}
+
+/// Apply a parameter the validator accepted (the scene is handled by the caller).
+fn apply_parameter(
+    name: &str,
+    value: &ParameterValue,
+    sim: &mut Simulation,
+    encoder: &mut FrameEncoder,
+    rate: &mut f64,
+    rtf: &mut f64,
+) -> Result<(), String> {
+    let m = sim.scene().material.clone();
+    let r = match name {
+        "yield_stress" => as_f64(value).map(|v| sim.set_rheology(v, m.plastic_viscosity)),
+        "plastic_viscosity" => as_f64(value).map(|v| sim.set_rheology(m.yield_stress, v)),
+        "density" => as_f64(value).map(|v| sim.set_density(v)),
+        "publish_rate" => as_f64(value).map(|v| {
+            *rate = v;
+            Ok(())
+        }),
+        "realtime_factor" => as_f64(value).map(|v| {
+            *rtf = v;
+            Ok(())
+        }),
+        "frame_id" => {
+            if let ParameterValue::String(s) = value {
+                encoder.set_frame_id(s);
+            }
+            Some(Ok(()))
+        }
+        _ => Some(Ok(())),
+    };
+    match r {
+        Some(Ok(())) => Ok(()),
+        Some(Err(e)) => Err(e.to_string()),
+        None => Err(format!("unexpected value {value:?}")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameters_are_checked() {
+        assert!(check_parameter("yield_stress", &ParameterValue::Double(10.0)).is_ok());
+        assert!(check_parameter("yield_stress", &ParameterValue::Double(0.0)).is_ok());
+        let e = check_parameter("yield_stress", &ParameterValue::Double(-1.0)).unwrap_err();
+        assert!(e.contains(">= 0"), "{e}");
+        assert!(check_parameter("yield_stress", &ParameterValue::Double(f64::NAN)).is_err());
+        assert!(check_parameter("plastic_viscosity", &ParameterValue::Double(0.0)).is_err());
+        assert!(check_parameter("density", &ParameterValue::String("x".into())).is_err());
+        assert!(check_parameter("publish_rate", &ParameterValue::Double(f64::INFINITY)).is_err());
+        assert!(check_parameter("frame_id", &ParameterValue::String(String::new())).is_err());
+        assert!(check_parameter("scene", &ParameterValue::String("no-such-scene".into())).is_err());
+        assert!(check_parameter("scene", &ParameterValue::String("lflow".into())).is_ok());
+    }
+}
