@@ -288,7 +288,10 @@ def scenario_replay(a) -> dict:
 def scenario_params(a) -> dict:
     """Set parameters through the node's parameter services (ros2-client client: `param set`)."""
     log = Path(a.log)
-    proc = _start_node(["run", "--scene", a.scene, "--duration", "30", "--rate", "10"], log)
+    args = ["run", "--scene", a.scene, "--duration", "30", "--rate", "10"]
+    if a.mcap:
+        args += ["--mcap", a.mcap]
+    proc = _start_node(args, log)
     steps = []
 
     def param(*args):
@@ -335,6 +338,7 @@ def main():
     p.add_argument("--timeout", type=float, default=45)
     p = sub.add_parser("params")
     p.add_argument("--scene", required=True)
+    p.add_argument("--mcap", default="")
     p.add_argument("--log", required=True)
     a = ap.parse_args()
     fn = {"particles": scenario_particles, "pour": scenario_pour, "replay": scenario_replay,
