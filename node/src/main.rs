@@ -64,6 +64,9 @@ enum Cmd {
         /// One JSON line of timings per frame on stderr.
         #[arg(long)]
         verbose: bool,
+        /// Uncompressed KiB per MCAP chunk (a crash loses at most the chunk being filled).
+        #[arg(long, default_value_t = 1024)]
+        mcap_chunk_kib: u64,
     },
     /// Republish the topics of an MCAP recording with their recorded timing.
     Replay {
@@ -127,6 +130,7 @@ fn main() -> ExitCode {
             frame_id,
             wait_for_subscriber,
             verbose,
+            mcap_chunk_kib,
         } => run::run(run::RunArgs {
             scene,
             mcap,
@@ -136,6 +140,7 @@ fn main() -> ExitCode {
             frame_id,
             wait_for_subscriber,
             verbose,
+            mcap_chunk_kib,
         }),
         Cmd::Replay {
             file,

@@ -7,7 +7,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use concrete_mps::record::msgs::Float64;
-use concrete_mps::record::{FrameEncoder, Recorder, Topic};
+use concrete_mps::record::{FrameEncoder, Recorder, RecorderOptions, Topic};
 use concrete_mps::{Scene, Simulation};
 use ros2_client::{NodeOptions, ParameterValue};
 
@@ -29,6 +29,8 @@ pub struct RunArgs {
     pub wait_for_subscriber: f64,
     /// Print one JSON line of timings per frame to stderr.
     pub verbose: bool,
+    /// Uncompressed KiB per MCAP chunk.
+    pub mcap_chunk_kib: u64,
 }
 
 /// A parameter value as the node wants it, or the reason it is refused.
@@ -126,7 +128,16 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     }
     // Open the recording first: a bad path fails before anything starts.
     let mut recorder = match &args.mcap {
-        Some(p) => Some(Recorder::create(p, &args.frame_id).map_err(|e| e.to_string())?),
+        Some(p) => {
+            let opts = RecorderOptions {
+                chunk_size: args.mcap_chunk_kib.clamp(1, 1 << 20) * 1024,
+                ..RecorderOptions::default()
+            };
+            Some(
+                Recorder::create_with_options(p, &args.frame_id, opts)
+                    .map_err(|e| e.to_string())?,
+            )
+        }
         None => None,
     };
 

@@ -149,3 +149,28 @@ def test_node_run_mcap_and_replay(tmp_path):
     assert p["flow"] == r["flow"]
     assert p["clock"] == [t for t, _, _ in parts]
     assert '"published":61' in p["node_stdout"]
+
+
+def test_killed_node_leaves_completed_chunks_readable(tmp_path):
+    """kill -9 mid-run: no summary, but every completed chunk decodes."""
+    scene = h.coarse_scene(tmp_path, "hydrostatic", 0.02)
+    out = tmp_path / "killed.mcap"
+    script = (f"{h.node_bin()} run --scene {scene} --rate 20 --mcap {out} --mcap-chunk-kib 16 2>/dev/null & "
+              "sleep 2.5; kill -9 $!; wait")
+    subprocess.run(["unshare", "-n", "sh", "-c", "ip link set lo up && " + script], timeout=60, check=False)
+    from mcap.exceptions import McapError
+    from mcap.reader import NonSeekingReader
+    from mcap_ros2.decoder import DecoderFactory
+
+    decode = DecoderFactory()
+    counts = Counter()
+    with open(out, "rb") as f:
+        reader = NonSeekingReader(f, decoder_factories=[decode])
+        try:
+            # In file order (log-time order would read everything before yielding).
+            for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+                counts[channel.topic] += 1
+        except (McapError, EOFError, ValueError) as e:  # the torn tail
+            print(f"stopped at the torn tail: {type(e).__name__}: {e}")
+    assert counts["/concrete/walls"] == 1
+    assert counts["/concrete/particles"] >= 5, counts
