@@ -14,6 +14,7 @@
 //! m3/s), and serves the parameters `yield_stress`, `plastic_viscosity`,
 //! `density`, `scene`, `publish_rate`, `frame_id`, `realtime_factor`.
 
+mod bench;
 mod param;
 mod record_cmd;
 mod replay;
@@ -96,6 +97,18 @@ enum Cmd {
         #[arg(long, default_value = "concrete")]
         frame_id: String,
     },
+    /// Publish synthetic particle clouds (a transport benchmark; no solver).
+    #[command(hide = true)]
+    BenchPublish {
+        #[arg(long, default_value_t = 10000)]
+        points: usize,
+        #[arg(long, default_value_t = 10.0)]
+        rate: f64,
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 10.0)]
+        wait_for_subscriber: f64,
+    },
     /// Get or set a parameter of the running node (through its parameter services).
     Param {
         #[command(subcommand)]
@@ -160,6 +173,12 @@ fn main() -> ExitCode {
             frame_dt,
             frame_id,
         } => record_cmd::record(&scene, mcap, duration, frame_dt, &frame_id),
+        Cmd::BenchPublish {
+            points,
+            rate,
+            seconds,
+            wait_for_subscriber,
+        } => bench::bench(points, rate, seconds, wait_for_subscriber),
         Cmd::Param { op, timeout } => {
             if !(timeout.is_finite() && timeout > 0.0 && timeout < 1e6) {
                 Err(format!(
