@@ -280,8 +280,9 @@ pub fn run(args: RunArgs) -> Result<(), String> {
                 }
             }
         }
-        // Pour rate messages: the last one wins; bad ones are reported and skipped.
-        loop {
+        // Pour rate messages: the last one wins; bad ones are reported and skipped
+        // (at most 256 a frame, and an unreadable one ends the round: no spinning).
+        for _ in 0..256 {
             match pour.take() {
                 Ok(Some((msg, _))) => {
                     if let Err(e) = sim.set_pour_rate(msg.data) {
@@ -291,6 +292,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
                 Ok(None) => break,
                 Err(e) => {
                     eprintln!("concrete-mps-node: /concrete/pour_rate: unreadable message: {e:?}");
+                    break;
                 }
             }
         }

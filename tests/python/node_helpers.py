@@ -129,6 +129,24 @@ class Peer:
             self._pour_writer = DataWriter(self.dp, Topic(self.dp, "rt/concrete/pour_rate", self.Float64), qos=q)
         return self._pour_writer
 
+    def publish_malformed_pour(self):
+        """A one-byte message with the type name of Float64, from a second participant."""
+        from cyclonedds.core import Policy, Qos
+        from cyclonedds.domain import DomainParticipant
+        from cyclonedds.pub import DataWriter
+        from cyclonedds.topic import Topic
+        from cyclonedds.util import duration
+
+        import node_msgs
+
+        if not hasattr(self, "_bad"):
+            dp = DomainParticipant(0)
+            q = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(10),
+                    Policy.DataRepresentation(use_cdrv0_representation=True))
+            self._bad = (dp, DataWriter(dp, Topic(dp, "rt/concrete/pour_rate", node_msgs.BadFloat64), qos=q))
+            time.sleep(0.5)  # discovery
+        self._bad[1].write(node_msgs.BadFloat64(data=7))
+
     def publish_pour(self, rate: float):
         self.pour_writer().write(self.Float64(data=float(rate)))
 
@@ -253,6 +271,8 @@ def scenario_pour(a) -> dict:
     pump(a.pour_seconds, a.pour_rate, "pour")
     pump(0.5, float("nan"), "nan")
     pump(0.3, -1.0, "negative")
+    peer.publish_malformed_pour()
+    pump(0.3, None, "malformed")
     pump(0.5, 0.0, "settle")
     pump(1.5, 0.0, "stopped")
     proc.send_signal(2)  # Ctrl-C

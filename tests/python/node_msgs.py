@@ -47,3 +47,10 @@ class Float64(IdlStruct, typename="std_msgs::msg::dds_::Float64_"):
 @dataclass
 class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
     clock: Time
+
+
+@dataclass
+class BadFloat64(IdlStruct, typename="std_msgs::msg::dds_::Float64_"):
+    """A malformed Float64 (one byte instead of eight), to test the node's robustness."""
+
+    data: t.uint8
