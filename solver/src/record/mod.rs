@@ -274,6 +274,7 @@ pub struct Recorder {
     sequence: [u32; 4],
     encoder: FrameEncoder,
     path: PathBuf,
+    walls_written: bool,
 }
 
 impl std::fmt::Debug for Recorder {
@@ -342,6 +343,7 @@ impl Recorder {
             sequence: [0; 4],
             encoder: FrameEncoder::new(frame_id),
             path: path.to_path_buf(),
+            walls_written: false,
         })
     }
 
@@ -354,15 +356,20 @@ impl Recorder {
         self.encoder.set_frame_id(frame_id);
     }
 
-    /// `/concrete/walls` at the simulated time (call once, at the start).
+    /// `/concrete/walls` at the simulated time (once, at the start; the first
+    /// [`write_frame`](Self::write_frame) does it when it has not been done).
     pub fn write_walls(&mut self, sim: &Simulation) -> Result<(), RecordError> {
         let t = sim_time_ns(sim);
         let bytes = self.encoder.encode_walls(sim, t)?;
         self.write_message(Topic::Walls, t, &bytes)
     }
 
-    /// `/concrete/particles`, `/concrete/flow_distance` and `/clock` at the simulated time.
+    /// `/concrete/particles`, `/concrete/flow_distance` and `/clock` at the
+    /// simulated time (preceded by the walls if none were written yet).
     pub fn write_frame(&mut self, sim: &Simulation) -> Result<(), RecordError> {
+        if !self.walls_written {
+            self.write_walls(sim)?;
+        }
         let t = sim_time_ns(sim);
         let frame = self.encoder.encode_frame(sim, t)?;
         self.write_encoded_frame(&frame)
@@ -384,6 +391,9 @@ impl Recorder {
         serialized: &[u8],
     ) -> Result<(), RecordError> {
         let w = self.writer.as_mut().ok_or(RecordError::Finished)?;
+        if topic == Topic::Walls {
+            self.walls_written = true;
+        }
         let i = topic.index();
         let header = mcap::records::MessageHeader {
             channel_id: self.channels[i],
@@ -502,14 +512,23 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("cmps-record-drop-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let sim = small_sim();
-        // Drop finishes.
+        // Drop finishes; the first frame brings the walls with it.
         let path = dir.join("drop.mcap");
         {
             let mut rec = Recorder::create(&path, "concrete").unwrap();
             rec.write_frame(&sim).unwrap();
+            rec.write_frame(&sim).unwrap();
         }
         let bytes = std::fs::read(&path).unwrap();
-        assert!(mcap::Summary::read(&bytes).unwrap().is_some());
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let stats = summary.stats.unwrap();
+        assert_eq!(stats.message_count, 7);
+        let walls = summary
+            .channels
+            .values()
+            .find(|c| c.topic == "/concrete/walls")
+            .unwrap();
+        assert_eq!(stats.channel_message_counts[&walls.id], 1);
 
         // A "crash": the writer is leaked without finishing; the completed chunks are on disk.
         let path = dir.join("crash.mcap");
@@ -522,7 +541,7 @@ mod tests {
             },
         )
         .unwrap();
-        for _ in 0..5 {
+        for _ in 0..60 {
             rec.write_frame(&sim).unwrap();
         }
         std::mem::forget(rec);
