@@ -40,6 +40,7 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Cmd {
     /// Simulate a scene and publish it (and record it with --mcap).
+    #[command(allow_negative_numbers = true)]
     Run {
         /// Built-in scene name (lflow, dam-break, hydrostatic, slump, channel-pour) or a scene TOML file.
         #[arg(long, default_value = "lflow")]
@@ -70,6 +71,7 @@ enum Cmd {
         mcap_chunk_kib: u64,
     },
     /// Republish the topics of an MCAP recording with their recorded timing.
+    #[command(allow_negative_numbers = true)]
     Replay {
         file: PathBuf,
         /// Playback speed factor (2 = twice as fast).
@@ -83,6 +85,7 @@ enum Cmd {
         wait_for_subscriber: f64,
     },
     /// Simulate and record to MCAP without DDS (concrete_mps::record used directly).
+    #[command(allow_negative_numbers = true)]
     Record {
         #[arg(long, default_value = "lflow")]
         scene: String,
