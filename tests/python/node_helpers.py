@@ -147,6 +147,24 @@ class Peer:
             time.sleep(0.5)  # discovery
         self._bad[1].write(node_msgs.BadFloat64(data=7))
 
+    def late_walls(self, wait: float = 3.0) -> list:
+        """A new transient-local reader on /concrete/walls, created now: what it gets."""
+        from cyclonedds.core import Policy, Qos
+        from cyclonedds.sub import DataReader
+        from cyclonedds.topic import Topic
+        from cyclonedds.util import duration
+
+        PointCloud2, _, _ = _types()
+        q = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(1),
+                Policy.Durability.TransientLocal, Policy.DataRepresentation(use_cdrv0_representation=True))
+        r = DataReader(self.dp, self.readers["/concrete/walls"].topic, qos=q)
+        got = []
+        t_end = time.time() + wait
+        while time.time() < t_end and not got:
+            got += [s for s in r.take(N=10) if hasattr(s, "width")]
+            time.sleep(0.02)
+        return got
+
     def publish_pour(self, rate: float):
         self.pour_writer().write(self.Float64(data=float(rate)))
 
@@ -275,11 +293,13 @@ def scenario_pour(a) -> dict:
     pump(0.3, None, "malformed")
     pump(0.5, 0.0, "settle")
     pump(1.5, 0.0, "stopped")
+    late = peer.late_walls()
     proc.send_signal(2)  # Ctrl-C
     rc, out = _finish(proc)
     peer.poll()
     flows = [(recv / 1e9, s.data) for recv, _, s in peer.received["/concrete/flow_distance"]]
-    return {"rc": rc, "node_stdout": out, "node_stderr": log.read_text(), "series": series, "flow": flows}
+    return {"rc": rc, "node_stdout": out, "node_stderr": log.read_text(), "series": series, "flow": flows,
+            "late_walls": [cloud_summary(s) for s in late]}
 
 
 def scenario_replay(a) -> dict:

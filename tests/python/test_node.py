@@ -77,6 +77,8 @@ def test_pour_rate_topic_drives_the_inflow(tmp_path):
     # The flow distance grew during the pour.
     flows = [v for _, v in r["flow"]]
     assert flows[0] == 0.0 and max(flows) > 0.05, flows[-5:]
+    # The walls are latched: a subscriber that joins late still gets them.
+    assert len(r["late_walls"]) == 1 and r["late_walls"][0]["point_step"] == 12, r["late_walls"]
     # Ctrl-C stops it cleanly.
     assert "stopping (signal)" in err
 
