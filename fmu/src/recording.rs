@@ -1,10 +1,8 @@
 //! The `mcap_path` parameter: checking the output path, and the one hook
 //! through which a run is recorded.
 //!
-//! `concrete_mps::record` (the MCAP recorder shared with the CLI and the
-//! node, issue 4) has no recorder yet, so [`open_recorder`] logs a warning and
-//! records nothing. Connecting the real recorder means changing that one
-//! function to wrap `concrete_mps::record::Recorder` in a [`RunRecorder`].
+//! [`open_recorder`] wraps `concrete_mps::record::Recorder` (the MCAP recorder
+//! shared with the CLI and the node) in a [`RunRecorder`].
 
 use std::fs::OpenOptions;
 use std::path::{Path, PathBuf};
@@ -59,15 +57,52 @@ pub fn check_output_path(path: &str) -> Result<PathBuf, String> {
     }
 }
 
-/// The single place where recording is connected (see the module docs).
+/// Frames are recorded at most this often in simulated time (s): a master
+/// stepping at 1e-4 s must not write 10,000 frames per second.
+pub const RECORD_INTERVAL_S: f64 = 0.05;
+
+/// [`concrete_mps::record::Recorder`] behind the FMU's [`RunRecorder`] hook.
+struct McapRecorder {
+    inner: Option<concrete_mps::record::Recorder>,
+    last_time: f64,
+}
+
+impl RunRecorder for McapRecorder {
+    fn record(&mut self, sim: &Simulation) -> Result<(), String> {
+        let t = sim.time();
+        if t - self.last_time < RECORD_INTERVAL_S - 1e-12 {
+            return Ok(());
+        }
+        let rec = self
+            .inner
+            .as_mut()
+            .ok_or("the MCAP file is already finished")?;
+        rec.write_frame(sim).map_err(|e| e.to_string())?;
+        self.last_time = t;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), String> {
+        match self.inner.take() {
+            Some(rec) => rec.finish().map(|_| ()).map_err(|e| e.to_string()),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The single place where recording is connected: the run is recorded as the
+/// node records it (same topics, schemas and encoding), frames every
+/// [`RECORD_INTERVAL_S`] of simulated time.
 pub fn open_recorder(
     path: &Path,
     _scene: &Scene,
     log: &Logger,
 ) -> Result<Option<Box<dyn RunRecorder>>, String> {
-    log.warning(&format!(
-        "MCAP recording not available in this build (concrete_mps::record has no recorder yet): {} is not written",
-        path.display()
-    ));
-    Ok(None)
+    let rec = concrete_mps::record::Recorder::create(path, "concrete")
+        .map_err(|e| format!("`mcap_path`: {e}"))?;
+    log.event(&format!("recording the run to {}", path.display()));
+    Ok(Some(Box::new(McapRecorder {
+        inner: Some(rec),
+        last_time: f64::NEG_INFINITY,
+    })))
 }

@@ -391,8 +391,15 @@ mod tests {
         let mut ic = Cg::with_incomplete_cholesky();
         let mut y = vec![0.0; n];
         let st3 = ic.solve(&a, &b, &mut y, 1e-12, 10 * n);
-        assert!(st3.converged && st3.iterations < st.iterations, "{st3:?} vs {st:?}");
-        let err = y.iter().zip(&x_true).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(
+            st3.converged && st3.iterations < st.iterations,
+            "{st3:?} vs {st:?}"
+        );
+        let err = y
+            .iter()
+            .zip(&x_true)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(err < 1e-8, "max error {err}");
     }
 }

@@ -459,3 +459,23 @@ def test_mcap_path_is_checked(fmu_slave, tmp_path):
     s.set(mcap_path=str(tmp_path / "run.mcap"))
     s.fmu.exitInitializationMode()
     s.step(0.1)
+    s.step(0.5)
+    s.fmu.terminate()
+    s.free()
+    # The run is recorded as the node records it: ros2 profile, the four topics,
+    # every message decodes, log times increase (frames every 0.05 s).
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(tmp_path / "run.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        counts = {}
+        last = {}
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            assert message.log_time >= last.get(channel.topic, 0)
+            last[channel.topic] = message.log_time
+    assert counts.get("/concrete/walls") == 1
+    assert counts.get("/concrete/particles", 0) >= 10
+    assert counts["/concrete/particles"] == counts["/concrete/flow_distance"] == counts["/clock"]

@@ -26,6 +26,12 @@ pub struct RunArgs {
     /// Skip the PNG plots
     #[arg(long)]
     pub no_plots: bool,
+    /// Record the run to this MCAP file (ROS 2 profile, the node's topics)
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
+    /// Frames per simulated second in the MCAP file
+    #[arg(long, value_name = "HZ", default_value_t = 20.0)]
+    pub mcap_rate: f64,
 }
 
 /// Interval of simulated time between rows of series.csv (s).
@@ -56,6 +62,34 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         .map_err(|e| format!("cannot write into {}: {e}", out_dir.display()))?;
 
     let mut sim = Simulation::from_scene(&scene).map_err(|e| e.to_string())?;
+    if !(args.mcap_rate.is_finite() && args.mcap_rate > 0.0) {
+        return Err(format!("--mcap-rate must be > 0, got {}", args.mcap_rate));
+    }
+    // Opened before the run, so an unwritable path is an error at once.
+    let mut recorder = match &args.mcap {
+        Some(path) => {
+            Some(crate::record::Recorder::create(path, "concrete").map_err(|e| e.to_string())?)
+        }
+        None => None,
+    };
+    let mcap_dt = 1.0 / args.mcap_rate;
+    let mut next_mcap = 0.0;
+    let mut record =
+        |sim: &Simulation, rec: &mut Option<crate::record::Recorder>| -> Result<(), String> {
+            if let Some(r) = rec {
+                if sim.time() >= next_mcap - 1e-12 {
+                    r.write_frame(sim).map_err(|e| format!("MCAP: {e}"))?;
+                    next_mcap += mcap_dt;
+                }
+            }
+            Ok(())
+        };
+    // Ctrl-C / SIGTERM end the run early: outputs are written, the MCAP is finished.
+    let interrupted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        let _ = signal_hook::flag::register(sig, std::sync::Arc::clone(&interrupted));
+    }
+    record(&sim, &mut recorder)?;
     let initial = sim.observables().particle_count;
     let end = scene.time.end_time;
     let bar = if args.quiet {
@@ -86,6 +120,10 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
             break;
         }
         particle_steps += n_all;
+        if let Err(e) = record(&sim, &mut recorder) {
+            failure = Some(e);
+            break;
+        }
         let o = sim.observables();
         if o.time_s >= next_row - 1e-12 {
             series.push(SeriesRow(o));
@@ -111,6 +149,15 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         }
         if scene.time.stop_rule && o.stopped {
             break;
+        }
+        if interrupted.load(std::sync::atomic::Ordering::Relaxed) {
+            failure = Some("interrupted by a signal".into());
+            break;
+        }
+    }
+    if let Some(rec) = recorder.take() {
+        if let Err(e) = rec.finish() {
+            failure.get_or_insert(format!("MCAP file not finished: {e}"));
         }
     }
     let wall = t0.elapsed().as_secs_f64();

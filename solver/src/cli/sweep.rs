@@ -54,6 +54,8 @@ pub fn sweep(a: &SweepArgs) -> Result<(), String> {
                 out: Some(base.join(format!("tau-{tau}"))),
                 quiet: true,
                 no_plots: false,
+                mcap: None,
+                mcap_rate: 20.0,
             };
             run(&args).map_err(|e| format!("yield stress {tau} Pa: {e}"))
         })
