@@ -115,7 +115,7 @@ const MARTIN_MOYCE: [(f64, f64); 14] = [
 #[test]
 fn dam_break_front_against_martin_moyce() {
     let scene = Scene::builtin("dam-break").unwrap();
-    let a = 0.146;
+    let a: f64 = 0.146;
     let s = (2.0 * 9.81 / a).sqrt();
     let mut sim = Simulation::from_scene(&scene).unwrap();
     let mut curve = vec![(0.0, 1.0)];
