@@ -226,8 +226,18 @@ pub struct Cg {
     ic: BlockIc,
 }
 
+/// Dot product in fixed chunks (same bits on any thread count).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    par::sum(a.len(), |i| a[i] * b[i])
+    let chunk_dot = |(x, y): (&[f64], &[f64])| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
+    if a.len() < par::SERIAL_BELOW {
+        return chunk_dot((a, b));
+    }
+    let partial: Vec<f64> = a
+        .par_chunks(par::CHUNK)
+        .zip(b.par_chunks(par::CHUNK))
+        .map(chunk_dot)
+        .collect();
+    partial.iter().sum()
 }
 
 impl Cg {
