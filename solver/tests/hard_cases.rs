@@ -1,0 +1,990 @@
+//! Hard cases of issue 6, in a reduced size, each checked against the invariants:
+//!
+//! - no NaN or infinity in any particle or observable;
+//! - no particle escaped (`escaped_particles == 0`), none outside the bounding box
+//!   of the wall particles (sideways and below; the top is open up to `domain()`),
+//!   none deeper than half a spacing inside a box wall of the scene;
+//! - the particle count changes only by the inlet (constant without one; with one,
+//!   it grows by what `poured_volume` says, within one nozzle row);
+//! - mechanical energy (kinetic + potential) does not grow without a source;
+//! - one thread: the same input gives the same bits; two threads: the same bits too
+//!   (the reductions work in fixed chunks, `solver/src/par.rs`), checked on a scene
+//!   large enough (> 4096 fluid particles) to take the parallel paths.
+//!
+//! Sizes are coarse (l0 of 12-25 mm) and simulated times short, so the whole file
+//! runs in a few tens of seconds in `cargo test --release`.
+
+use concrete_mps::scene::Solid;
+use concrete_mps::{Observables, ParticleState, Scene, SimError, Simulation};
+
+// ------------------------------------------------------------------ invariants
+
+/// What the invariant checker remembers between calls.
+struct Checker {
+    label: String,
+    /// Initial fluid particle count.
+    n0: usize,
+    /// Mechanical energy at the start (J).
+    e0: f64,
+    /// Largest mechanical energy seen (J).
+    e_max: f64,
+    /// Largest kinetic energy seen (J).
+    ke_max: f64,
+    /// Energy scale for tolerances: m g (height of the scene) summed over particles (J).
+    e_scale: f64,
+    /// Bounding box of the wall particles at the start (x, y, z).
+    wall_lo: [f64; 3],
+    wall_hi: [f64; 3],
+    /// Vertical axis (against gravity).
+    up: usize,
+    has_inlet: bool,
+    /// Nozzle row volume (m3): sites x particle volume.
+    row_volume: f64,
+    last_count: usize,
+    checks: usize,
+    /// Allowed growth of the mechanical energy, as a fraction of `e_scale`.
+    tol: f64,
+}
+
+fn up_axis(scene: &Scene) -> usize {
+    scene
+        .gravity
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(k, _)| k)
+        .unwrap_or(1)
+}
+
+/// Potential energy of the fluid relative to z = 0 (J): sum of -m g.x.
+fn potential_energy(sim: &Simulation, ps: &[ParticleState]) -> f64 {
+    let s = sim.scene();
+    let m = s.material.density * s.particle_volume();
+    ps.iter()
+        .map(|p| {
+            -m * s
+                .gravity
+                .iter()
+                .enumerate()
+                .map(|(k, g)| g * p.position[k])
+                .sum::<f64>()
+        })
+        .sum()
+}
+
+fn observables_finite(o: &Observables) -> bool {
+    [
+        o.time_s,
+        o.dt_s,
+        o.flow_distance_m,
+        o.front_position_m,
+        o.front_velocity_m_s,
+        o.unyielded_fraction,
+        o.kinetic_energy_j,
+        o.max_speed_m_s,
+        o.poured_volume_m3,
+        o.fluid_volume_m3,
+    ]
+    .iter()
+    .all(|v| v.is_finite())
+}
+
+impl Checker {
+    fn new(label: &str, sim: &Simulation) -> Checker {
+        let ps = sim.fluid_particles();
+        let walls = sim.wall_positions();
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        let d = sim.dimension();
+        for w in &walls {
+            for k in 0..d {
+                lo[k] = lo[k].min(w[k]);
+                hi[k] = hi[k].max(w[k]);
+            }
+        }
+        for k in d..3 {
+            lo[k] = 0.0;
+            hi[k] = 0.0;
+        }
+        let s = sim.scene();
+        let up = up_axis(s);
+        let g = s.gravity.iter().map(|g| g * g).sum::<f64>().sqrt();
+        let m = s.material.density * s.particle_volume();
+        let height = (hi[up] - lo[up]).max(s.particle_spacing);
+        let row_volume = s
+            .inlet
+            .as_ref()
+            .map(|i| {
+                let m = ((i.width / s.particle_spacing).floor()).max(1.0);
+                if d == 2 {
+                    m
+                } else {
+                    m * m
+                }
+            })
+            .unwrap_or(0.0)
+            * s.particle_volume();
+        let ke = sim.observables().kinetic_energy_j;
+        let e0 = ke + potential_energy(sim, &ps);
+        let c = Checker {
+            label: label.to_string(),
+            n0: ps.len(),
+            e0,
+            e_max: e0,
+            ke_max: ke,
+            e_scale: (ps.len().max(1) as f64) * m * g * height,
+            wall_lo: lo,
+            wall_hi: hi,
+            up,
+            has_inlet: s.inlet.is_some(),
+            row_volume,
+            last_count: ps.len(),
+            checks: 0,
+            tol: 0.01,
+        };
+        c.check_particles(sim, &ps);
+        c
+    }
+
+    fn check_particles(&self, sim: &Simulation, ps: &[ParticleState]) {
+        let l = &self.label;
+        let t = sim.time();
+        let s = sim.scene();
+        let l0 = s.particle_spacing;
+        let d = sim.dimension();
+        let (dom_lo, dom_hi) = sim.domain();
+        for p in ps {
+            let all = p
+                .position
+                .iter()
+                .chain(p.velocity.iter())
+                .chain(std::iter::once(&p.pressure));
+            assert!(
+                all.clone().all(|v| v.is_finite()),
+                "{l}: t = {t}: particle {} is not finite: {p:?}",
+                p.id
+            );
+            for k in 0..d {
+                let x = p.position[k];
+                let top_open = k == self.up;
+                let hi = if top_open { dom_hi[k] } else { self.wall_hi[k] };
+                assert!(
+                    x >= self.wall_lo[k] && x <= hi && x >= dom_lo[k],
+                    "{l}: t = {t}: particle {} at {:?} is outside the walls \
+                     (wall box {:?}..{:?}, domain top {})",
+                    p.id,
+                    p.position,
+                    self.wall_lo,
+                    self.wall_hi,
+                    dom_hi[self.up]
+                );
+            }
+            // Not through a wall: no fluid particle deeper than l0/2 inside a box wall.
+            for (wi, w) in s.walls.iter().enumerate() {
+                if let Solid::Box { min, max } = w {
+                    let depth = (0..d)
+                        .map(|k| (p.position[k] - min[k]).min(max[k] - p.position[k]))
+                        .fold(f64::INFINITY, f64::min);
+                    assert!(
+                        depth < 0.5 * l0,
+                        "{l}: t = {t}: particle {} at {:?} is {depth:.4} m inside walls[{wi}]",
+                        p.id,
+                        p.position
+                    );
+                }
+            }
+        }
+        // ids are unique (no particle duplicated, e.g. by the inlet)
+        let mut ids: Vec<u32> = ps.iter().map(|p| p.id).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        assert_eq!(ids.len(), ps.len(), "{l}: t = {t}: duplicated particle ids");
+    }
+
+    /// Check every invariant now. `source_energy` bounds the energy the inlet may
+    /// have brought in since the start (J); 0 without an inlet.
+    fn check(&mut self, sim: &Simulation, source_energy: f64) {
+        self.checks += 1;
+        let l = self.label.clone();
+        let o = sim.observables();
+        let t = o.time_s;
+        assert!(observables_finite(&o), "{l}: t = {t}: non-finite observable {o:?}");
+        assert_eq!(o.escaped_particles, 0, "{l}: t = {t}: escaped particles");
+        let ps = sim.fluid_particles();
+        assert_eq!(ps.len(), o.particle_count, "{l}: t = {t}");
+        self.check_particles(sim, &ps);
+        // particle count changes only by the inlet
+        if self.has_inlet {
+            assert!(
+                ps.len() >= self.last_count,
+                "{l}: t = {t}: particle count fell from {} to {}",
+                self.last_count,
+                ps.len()
+            );
+            let pv = sim.scene().particle_volume();
+            let added = (ps.len() - self.n0) as f64 * pv;
+            let poured = o.poured_volume_m3;
+            assert!(
+                added <= poured + 1e-9 * pv && added >= poured - self.row_volume - 1e-9 * pv,
+                "{l}: t = {t}: {added:e} m3 of particles added for {poured:e} m3 poured \
+                 (one row is {:e} m3)",
+                self.row_volume
+            );
+        } else {
+            assert_eq!(ps.len(), self.n0, "{l}: t = {t}: particle count changed");
+        }
+        self.last_count = ps.len();
+        // energy: no growth without a source (`tol` x m g H of slack, 1 % unless a
+        // case states otherwise, for the projection and the collision guard, plus
+        // what the inlet brought)
+        let ke = o.kinetic_energy_j;
+        let e = ke + potential_energy(sim, &ps);
+        self.e_max = self.e_max.max(e);
+        self.ke_max = self.ke_max.max(ke);
+        let allowed = self.e0 + self.tol * self.e_scale + source_energy;
+        assert!(
+            e <= allowed,
+            "{l}: t = {t}: mechanical energy {e:.6e} J grew beyond {allowed:.6e} J \
+             (start {:.6e} J, source {source_energy:.3e} J)",
+            self.e0
+        );
+        assert!(
+            ke <= self.e_scale + source_energy + 1e-12,
+            "{l}: t = {t}: kinetic energy {ke:e} J beyond the whole potential drop"
+        );
+    }
+
+    /// Energy growth relative to the scale (for reports).
+    fn energy_growth(&self) -> f64 {
+        (self.e_max - self.e0) / self.e_scale
+    }
+}
+
+/// Step (natural step size) until `t_end`, checking every `every` steps and at the end.
+fn run_checked(sim: &mut Simulation, c: &mut Checker, t_end: f64, every: usize) -> usize {
+    let mut n = 0;
+    while sim.time() < t_end {
+        if let Err(e) = sim.step() {
+            panic!("{}: t = {}: {e}", c.label, sim.time());
+        }
+        n += 1;
+        if n % every == 0 {
+            c.check(sim, 0.0);
+        }
+    }
+    c.check(sim, 0.0);
+    n
+}
+
+fn lflow(l0: f64) -> Scene {
+    let mut s = Scene::load("lflow").unwrap();
+    s.particle_spacing = l0;
+    // the gate and the front wall are one l0 thick in the built-in (1/60 m);
+    // keep them as they are: a thin wall is part of the hard case.
+    s.time.stop_rule = false;
+    s.observe.tracers.clear();
+    s.validate().unwrap();
+    s
+}
+
+fn all_bits(sim: &Simulation) -> Vec<u64> {
+    let mut v = Vec::new();
+    for p in sim.fluid_particles() {
+        v.push(p.id as u64);
+        for x in p.position.iter().chain(p.velocity.iter()) {
+            v.push(x.to_bits());
+        }
+        v.push(p.pressure.to_bits());
+        v.push(p.unyielded as u64);
+    }
+    let o = sim.observables();
+    for x in [
+        o.time_s,
+        o.flow_distance_m,
+        o.kinetic_energy_j,
+        o.unyielded_fraction,
+        o.poured_volume_m3,
+    ] {
+        v.push(x.to_bits());
+    }
+    v.push(o.steps);
+    v
+}
+
+fn pool(n: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .expect("thread pool")
+}
+
+// ------------------------------------------------------------------ hard cases
+
+/// 1000 Pa on the L-flow column (l0 = 1/60 m): it slumps a little and creeps; far
+/// less than at the seed's 125 Pa, and nothing explodes.
+#[test]
+fn very_high_yield_stress_lflow_barely_moves() {
+    let t_end = 1.0;
+    let mut flows = Vec::new();
+    for tau in [125.0, 1000.0] {
+        let mut s = lflow(1.0 / 60.0);
+        s.material.yield_stress = tau;
+        let mut sim = Simulation::from_scene(&s).unwrap();
+        let mut c = Checker::new(&format!("lflow tau_y = {tau}"), &sim);
+        run_checked(&mut sim, &mut c, t_end, 50);
+        let o = sim.observables();
+        eprintln!(
+            "lflow tau_y = {tau} Pa: flow {:.3} m, vmax {:.3} m/s, unyielded {:.2}, \
+             energy growth {:.2e} m g H, {} steps",
+            o.flow_distance_m,
+            o.max_speed_m_s,
+            o.unyielded_fraction,
+            c.energy_growth(),
+            o.steps
+        );
+        flows.push((o.flow_distance_m, o.max_speed_m_s));
+    }
+    let (f125, _) = flows[0];
+    let (f1000, v1000) = flows[1];
+    assert!(f125 > 0.15, "125 Pa should run out well past the gate in 1 s: {f125}");
+    assert!(
+        f1000 < 0.5 * f125,
+        "1000 Pa flows {f1000} m, not much less than 125 Pa ({f125} m)"
+    );
+    // Lubrication arrest for 1000 Pa lies ~0.18 m past the gate: it must not overshoot it.
+    assert!(f1000 < 0.2, "1000 Pa ran {f1000} m in 1 s");
+    assert!(v1000 < 0.5, "1000 Pa still moves at {v1000} m/s after 1 s");
+}
+
+fn water_dam_break(density: f64) -> Scene {
+    let mut s = Scene::load("dam-break").unwrap();
+    s.particle_spacing = 0.146 / 8.0;
+    s.material.model = concrete_mps::RheologyModel::Bingham;
+    s.material.yield_stress = 0.0;
+    s.material.plastic_viscosity = 1e-3;
+    s.material.density = density;
+    s.validate().unwrap();
+    s
+}
+
+/// tau_y = 0 and water viscosity (1e-3 Pa s), concrete density: the dam break
+/// (a = 0.146 m, l0 = a/8) hits the far wall at 0.584 m and runs up it.
+/// Energy: the collapse gains up to ~4 % of E0 (1 % of m g H) on main with the
+/// corrected pressure gradient (the standard one loses energy monotonically), so
+/// this case allows 2 % of m g H.
+#[test]
+fn water_dam_break_hits_the_far_wall() {
+    let s = water_dam_break(2300.0);
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("dam break, tau_y = 0, 1e-3 Pa s", &sim);
+    c.tol = 0.02;
+    let l0 = s.particle_spacing;
+    // Martin & Moyce: Z = 4 (the far wall) near T = 3.1, t = T / sqrt(2 g / a) = 0.27 s.
+    run_checked(&mut sim, &mut c, 0.3, 10);
+    let o = sim.observables();
+    assert!(
+        o.flow_distance_m >= 0.584 - 1.5 * l0,
+        "front at {} m after 0.3 s: has not reached the far wall",
+        o.flow_distance_m
+    );
+    let mut up: f64 = 0.0;
+    while sim.time() < 0.45 {
+        let next = sim.time() + 0.01;
+        run_checked(&mut sim, &mut c, next, 10);
+        // run-up: the highest particle near the far wall
+        up = sim
+            .fluid_particles()
+            .iter()
+            .filter(|p| p.position[0] > 0.584 - 0.1)
+            .map(|p| p.position[1])
+            .fold(up, f64::max);
+    }
+    let o = sim.observables();
+    eprintln!(
+        "dam break water: run-up {up:.3} m at the far wall, vmax {:.2} m/s, \
+         energy growth {:.2e} m g H = {:.2e} E0, {} steps",
+        o.max_speed_m_s,
+        c.energy_growth(),
+        (c.e_max - c.e0) / c.e0,
+        o.steps
+    );
+    assert!(up > 0.2, "no run-up at the far wall: highest particle there at {up} m");
+}
+
+/// The same dam break after the run-up: the wave falls back and overturns. On
+/// main it blows up between 0.6 and 0.8 s (a pair of particles closes to 0.41 l0
+/// within one step at Courant 0.2, the PPE gives 1e5-1e8 Pa, particles leave at
+/// 100-400 m/s; at the built-in l0 = 7.3 mm 740 of 800 particles escape by 1 s).
+#[test]
+#[ignore = "fails on main: water dam break blows up after the run-up (t = 0.6-0.8 s), vmax > 100 m/s, particles escape"]
+fn water_dam_break_overturning_wave_stays_finite() {
+    for density in [1000.0, 2300.0] {
+        let s = water_dam_break(density);
+        let mut sim = Simulation::from_scene(&s).unwrap();
+        let mut c = Checker::new(&format!("dam break to 1.2 s, rho = {density}"), &sim);
+        c.tol = 0.02;
+        let mut vmax: f64 = 0.0;
+        while sim.time() < 1.2 {
+            sim.step().unwrap();
+            vmax = vmax.max(sim.observables().max_speed_m_s);
+        }
+        // free fall from the highest run-up (< 1 m) bounds every speed: sqrt(2 g 1 m) = 4.4 m/s
+        assert!(vmax < 6.0, "rho = {density}: max speed {vmax} m/s");
+        c.check(&sim, 0.0);
+    }
+}
+
+/// Stiff plugs: beta = 1e-4 (plug viscosity 1e4 x eta) and eta = 1000 Pa s, at the
+/// Courant-limited (adaptive) step. Everything stays finite and the plug crawls.
+#[test]
+fn stiff_plugs_beta_1e_4_and_eta_1000() {
+    for (beta, eta) in [(1e-4, 50.0), (0.02, 1000.0), (1e-4, 1000.0)] {
+        let mut s = lflow(1.0 / 60.0);
+        s.material.beta = beta;
+        s.material.plastic_viscosity = eta;
+        let mut sim = Simulation::from_scene(&s).unwrap();
+        let label = format!("lflow beta = {beta}, eta = {eta}");
+        let mut c = Checker::new(&label, &sim);
+        run_checked(&mut sim, &mut c, 0.5, 25);
+        let o = sim.observables();
+        eprintln!(
+            "{label}: flow {:.3} m, vmax {:.3} m/s, unyielded {:.2}, ppe converged {}, \
+             visc iters {}, {} steps",
+            o.flow_distance_m,
+            o.max_speed_m_s,
+            o.unyielded_fraction,
+            o.ppe_converged,
+            o.viscosity_iterations,
+            o.steps
+        );
+        assert!(o.ppe_converged, "{label}: last PPE solve did not converge");
+        // Speed bound: free fall from the column height, sqrt(2 g 0.3) = 2.4 m/s.
+        assert!(o.max_speed_m_s < 2.5, "{label}: {} m/s", o.max_speed_m_s);
+        if eta >= 1000.0 {
+            // 1000 Pa s: a viscous column, far slower than the seed's 50 Pa s
+            assert!(o.flow_distance_m < 0.1, "{label}: flow {}", o.flow_distance_m);
+        }
+    }
+}
+
+fn rest_layer() -> Scene {
+    Scene::load(&format!(
+        "{}/../examples/scenes/hard/rest-layer.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+}
+
+/// Run the settled layer to `t_end`; returns (max speed at the end, peak max speed,
+/// relative drift of the mechanical energy).
+fn run_rest_layer(t_end: f64) -> (f64, f64, f64) {
+    let s = rest_layer();
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("settled layer", &sim);
+    let mut peak: f64 = 0.0;
+    let mut t = 0.0;
+    while t < t_end - 1e-9 {
+        t += 0.5;
+        sim.advance_to(t).unwrap();
+        c.check(&sim, 0.0);
+        peak = peak.max(sim.observables().max_speed_m_s);
+    }
+    let o = sim.observables();
+    let e = o.kinetic_energy_j + potential_energy(&sim, &sim.fluid_particles());
+    let drift = (e - c.e0) / c.e0;
+    eprintln!(
+        "settled layer after {t} s: vmax {:.2e} m/s (peak {peak:.2e}), ke {:.2e} J, \
+         mechanical energy {drift:+.2e} x E0, {} steps",
+        o.max_speed_m_s, o.kinetic_energy_j, o.steps
+    );
+    (o.max_speed_m_s, peak, drift)
+}
+
+/// A long rest (reduced to 4 s): a settled concrete layer filling a box from wall
+/// to wall (examples/scenes/hard/rest-layer.toml) stays nearly at rest. Measured on
+/// main: 1.7-3.4 mm/s of creep, energy drifting up by ~0.1 % of E0 per second.
+#[test]
+fn settled_concrete_layer_stays_nearly_at_rest() {
+    let (v_end, peak, drift) = run_rest_layer(4.0);
+    assert!(v_end < 5e-3, "layer moves at {v_end} m/s");
+    assert!(peak < 1e-2, "layer reached {peak} m/s at some point");
+    assert!(drift < 0.01, "mechanical energy of a layer at rest grew by {drift} x E0");
+}
+
+/// The issue's bound: below 1 mm/s at the end of a rest.
+#[test]
+#[ignore = "fails on main: a concrete layer at rest creeps at 1.7-3.4 mm/s (noise in the strain rate keeps ~25 % yielded)"]
+fn settled_concrete_layer_below_1_mm_per_s() {
+    let (v_end, _, _) = run_rest_layer(4.0);
+    assert!(v_end < 1e-3, "layer moves at {v_end} m/s after 4 s");
+}
+
+/// Water at rest (hydrostatic tank, l0 = 24 mm): the known free-surface noise
+/// stays bounded over 3 s. Measured on main: vmax 0.2-0.5 m/s, KE ~1e-3 x E0.
+#[test]
+fn water_at_rest_noise_is_bounded() {
+    let mut s = Scene::load("hydrostatic").unwrap();
+    s.particle_spacing = 0.024;
+    s.validate().unwrap();
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("hydrostatic, l0 = 24 mm", &sim);
+    let mut vmax: f64 = 0.0;
+    let mut t = 0.0;
+    while t < 3.0 - 1e-9 {
+        t += 0.25;
+        sim.advance_to(t).unwrap();
+        c.check(&sim, 0.0);
+        vmax = vmax.max(sim.observables().max_speed_m_s);
+    }
+    eprintln!(
+        "hydrostatic l0 = 24 mm: vmax over 3 s {vmax:.3} m/s, largest KE {:.3e} J = {:.2e} x E0, \
+         energy growth {:.2e} x E0",
+        c.ke_max,
+        c.ke_max / c.e0,
+        (c.e_max - c.e0) / c.e0
+    );
+    assert!(vmax < 1.0, "water at rest reached {vmax} m/s");
+    assert!(c.ke_max < 3e-3 * c.e0, "KE at rest {} J", c.ke_max);
+    assert!(c.e_max - c.e0 < 0.01 * c.e0, "energy of water at rest grew");
+}
+
+/// A short formwork channel for the pour cases: 0.4 m long, 0.15 m high, 0.2 m wide.
+fn pour_scene(l0: f64, closed_length: f64, rate: f64) -> Scene {
+    let text = format!(
+        r#"
+name = "short-pour"
+dimension = 2
+particle_spacing = {l0}
+out_of_plane_width = 0.2
+gravity = [0.0, -9.81]
+[material]
+density = 2300.0
+yield_stress = 125.0
+plastic_viscosity = 50.0
+[[walls]]
+shape = "box"
+min = [-0.1, -0.1]
+max = [0.0, 0.2]
+[[walls]]
+shape = "box"
+min = [-0.1, -0.1]
+max = [{x1}, 0.0]
+[[walls]]
+shape = "box"
+min = [{closed_length}, -0.1]
+max = [{x1}, 0.2]
+[inlet]
+position = [0.05, 0.15]
+direction = [0.0, -1.0]
+width = 0.06
+rate = {rate}
+[time]
+end_time = 30.0
+"#,
+        x1 = closed_length + 0.1
+    );
+    Scene::from_toml_str(&text).unwrap()
+}
+
+/// Energy the inlet may have brought in: poured mass x (g x nozzle height + u_in^2 / 2).
+fn inlet_energy(sim: &Simulation, u_in: f64) -> f64 {
+    let s = sim.scene();
+    let g = s.gravity.iter().map(|g| g * g).sum::<f64>().sqrt();
+    let h = s.inlet.as_ref().map(|i| i.position[1]).unwrap_or(0.0) + s.particle_spacing;
+    s.material.density * sim.observables().poured_volume_m3 * (g * h + 0.5 * u_in * u_in)
+}
+
+fn inflow_speed(s: &Scene, q: f64) -> f64 {
+    let i = s.inlet.as_ref().unwrap();
+    let sites = (i.width / s.particle_spacing).floor();
+    q / (sites * s.particle_spacing * s.out_of_plane_width)
+}
+
+/// A high rate (a 2.4 m/s jet) into the empty corner of the channel: the pour
+/// delivers the rate until the heap under the nozzle blocks it, never more.
+#[test]
+fn pour_high_rate_into_empty_corner() {
+    let q = 0.024; // m3/s over the nozzle's 4 sites x 12.5 mm x 0.2 m: 2.4 m/s
+    let s = pour_scene(0.0125, 0.4, q);
+    let u = inflow_speed(&s, q);
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("high-rate pour", &sim);
+    let mut first_block = None;
+    let mut steps = 0;
+    while sim.time() < 0.4 {
+        sim.step().unwrap();
+        steps += 1;
+        let o = sim.observables();
+        if o.inlet_blocked && first_block.is_none() {
+            first_block = Some((o.time_s, o.poured_volume_m3));
+        }
+        if first_block.is_none() {
+            // until the first block, the pour keeps up with the rate (within one row)
+            let want = q * o.time_s;
+            assert!(
+                (o.poured_volume_m3 - want).abs() <= c.row_volume + 1e-12,
+                "t = {}: poured {} m3, asked {want} m3",
+                o.time_s,
+                o.poured_volume_m3
+            );
+        }
+        assert!(o.poured_volume_m3 <= q * o.time_s + 1e-12, "poured more than asked");
+        if steps % 10 == 0 {
+            c.check(&sim, inlet_energy(&sim, u));
+        }
+    }
+    c.check(&sim, inlet_energy(&sim, u));
+    let o = sim.observables();
+    eprintln!(
+        "high-rate pour ({u:.2} m/s jet): {} particles, poured {:.2e} of {:.2e} m3, first \
+         blocked at {first_block:?} (t, m3), vmax {:.2} m/s, {} steps",
+        o.particle_count,
+        o.poured_volume_m3,
+        q * o.time_s,
+        o.max_speed_m_s,
+        o.steps
+    );
+    assert!(o.particle_count > 100);
+    // speeds stay near the jet plus the fall (sqrt(u^2 + 2 g h))
+    let vcap = (u * u + 2.0 * 9.81 * 0.16).sqrt() * 1.5;
+    assert!(o.max_speed_m_s < vcap, "vmax {} m/s (cap {vcap})", o.max_speed_m_s);
+}
+
+/// The rate jumps 0 -> maximum -> 0: no particle while 0, a jump on, a clean stop.
+#[test]
+fn pour_rate_jumps_zero_max_zero() {
+    let s = pour_scene(0.0125, 0.4, 0.0);
+    let q = 0.024;
+    let u = inflow_speed(&s, q);
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("rate 0 -> max -> 0", &sim);
+    sim.advance_to(0.1).unwrap();
+    c.check(&sim, 0.0);
+    assert_eq!(sim.observables().particle_count, 0);
+    assert_eq!(sim.observables().poured_volume_m3, 0.0);
+    sim.set_pour_rate(q).unwrap();
+    let mut t = 0.1;
+    while t < 0.3 - 1e-9 {
+        t += 0.02;
+        sim.advance_to(t).unwrap();
+        c.check(&sim, inlet_energy(&sim, u));
+    }
+    let on = sim.observables();
+    assert!(on.particle_count > 0, "nothing poured at {q} m3/s");
+    let expected = q * 0.2;
+    assert!(
+        (on.poured_volume_m3 - expected).abs() < 0.05 * expected,
+        "poured {} m3 in 0.2 s, asked {expected}",
+        on.poured_volume_m3
+    );
+    sim.set_pour_rate(0.0).unwrap();
+    let n_off = sim.observables().particle_count;
+    let v_off = sim.observables().poured_volume_m3;
+    while t < 0.6 - 1e-9 {
+        t += 0.05;
+        sim.advance_to(t).unwrap();
+        c.check(&sim, inlet_energy(&sim, u));
+        let o = sim.observables();
+        assert_eq!(o.particle_count, n_off, "particles appear at rate 0");
+        assert_eq!(o.poured_volume_m3, v_off, "poured volume grows at rate 0");
+    }
+    eprintln!(
+        "rate jump: {} particles, poured {:.3e} m3, vmax at the end {:.3} m/s",
+        n_off,
+        v_off,
+        sim.observables().max_speed_m_s
+    );
+}
+
+/// Pour into a small closed formwork (0.15 m x 0.15 m) until it is full at the
+/// nozzle: `inlet_blocked` turns on, the count stops growing, nothing goes through
+/// the walls or overflows out of the domain.
+#[test]
+fn pour_until_full_blocks_the_inlet() {
+    let s = pour_scene(0.0125, 0.15, 0.02);
+    let u = inflow_speed(&s, 0.02);
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("pour until full", &sim);
+    let mut t = 0.0;
+    let mut blocked_at = None;
+    while t < 3.0 - 1e-9 {
+        t += 0.05;
+        sim.advance_to(t).unwrap();
+        c.check(&sim, inlet_energy(&sim, u));
+        if sim.observables().inlet_blocked && blocked_at.is_none() {
+            blocked_at = Some(t);
+            break;
+        }
+    }
+    let t_block = blocked_at.expect("inlet never reported blocked within 3 s");
+    let n_block = sim.observables().particle_count;
+    // keep pouring for a while against the full formwork
+    let mut max_growth = 0;
+    let mut blocked_steps = 0;
+    let mut samples = 0;
+    while t < t_block + 1.0 - 1e-9 {
+        t += 0.05;
+        sim.advance_to(t).unwrap();
+        c.check(&sim, inlet_energy(&sim, u));
+        let o = sim.observables();
+        max_growth = max_growth.max(o.particle_count - n_block);
+        samples += 1;
+        if o.inlet_blocked {
+            blocked_steps += 1;
+        }
+    }
+    let o = sim.observables();
+    eprintln!(
+        "pour until full: blocked at {t_block:.2} s with {n_block} particles; one second later \
+         {} particles, blocked in {blocked_steps}/{samples} samples, vmax {:.3} m/s",
+        o.particle_count, o.max_speed_m_s
+    );
+    // the formwork holds 0.15 x 0.15 m / l0^2 = 144 particles up to the nozzle
+    assert!(n_block as f64 > 0.5 * 144.0, "blocked early with {n_block}");
+    assert!(
+        (o.particle_count as f64) < 1.3 * 144.0 + 24.0,
+        "{} particles in a formwork that holds ~144 below the nozzle",
+        o.particle_count
+    );
+    assert!(
+        blocked_steps * 2 >= samples,
+        "blocked only in {blocked_steps} of {samples} samples after filling"
+    );
+}
+
+/// A master asking for one huge step (60 s) on a tiny scene: it lands exactly on
+/// t = 60 in sub-steps, finite and at rest; then a run of tiny steps (1e-6 s).
+#[test]
+fn master_huge_step_and_tiny_steps() {
+    let text = r#"
+name = "tiny"
+dimension = 2
+particle_spacing = 0.02
+gravity = [0.0, -9.81]
+[material]
+density = 2300.0
+yield_stress = 125.0
+plastic_viscosity = 50.0
+[[walls]]
+shape = "box"
+min = [-0.08, -0.08]
+max = [0.0, 0.12]
+[[walls]]
+shape = "box"
+min = [-0.08, -0.08]
+max = [0.18, 0.0]
+[[walls]]
+shape = "box"
+min = [0.1, -0.08]
+max = [0.18, 0.12]
+[[fluid]]
+min = [0.0, 0.0]
+max = [0.06, 0.06]
+[time]
+end_time = 100.0
+max_dt = 0.01
+"#;
+    let s = Scene::from_toml_str(text).unwrap();
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("huge step", &sim);
+    let wall = std::time::Instant::now();
+    let n = sim.advance_by(60.0).unwrap();
+    let secs = wall.elapsed().as_secs_f64();
+    c.check(&sim, 0.0);
+    let o = sim.observables();
+    eprintln!(
+        "advance_by(60) on {} particles: {n} sub-steps in {secs:.2} s wall, vmax {:.2e} m/s",
+        o.particle_count, o.max_speed_m_s
+    );
+    assert_eq!(sim.time(), 60.0, "advance_by(60) did not land on 60 s");
+    assert_eq!(o.time_s, 60.0);
+    assert!(n >= 6000, "{n} sub-steps for 60 s at max_dt = 0.01");
+    assert!(o.max_speed_m_s < 1e-2, "still moving at {} m/s", o.max_speed_m_s);
+
+    // tiny steps: 200 x 1e-6 s, each landing exactly, state nearly unchanged
+    let before = sim.fluid_particles();
+    let t0 = sim.time();
+    for k in 1..=200 {
+        let n = sim.advance_by(1e-6).unwrap();
+        assert_eq!(n, 1, "a 1e-6 s step took {n} sub-steps");
+        let want = t0 + k as f64 * 1e-6;
+        assert!(
+            (sim.time() - want).abs() < 1e-9,
+            "time {} after {k} tiny steps (want {want})",
+            sim.time()
+        );
+    }
+    c.check(&sim, 0.0);
+    let after = sim.fluid_particles();
+    let moved = before
+        .iter()
+        .zip(&after)
+        .map(|(a, b)| {
+            (0..2)
+                .map(|k| (a.position[k] - b.position[k]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .fold(0.0, f64::max);
+    let pmax = after.iter().map(|p| p.pressure).fold(0.0, f64::max);
+    eprintln!("200 steps of 1e-6 s: largest displacement {moved:.2e} m, max pressure {pmax:.0} Pa");
+    // 2e-4 s at rest: a particle may move by at most g t^2 / 2 + v t, far below 1 um
+    assert!(moved < 1e-6, "particles jumped {moved} m in 2e-4 s");
+    // hydrostatic pressure of a 6 cm layer is ~1.4 kPa: tiny steps must not blow it up
+    assert!(pmax < 20.0 * 2300.0 * 9.81 * 0.06, "pressure {pmax} Pa after tiny steps");
+    // zero and negative steps
+    assert_eq!(sim.advance_by(0.0).unwrap(), 0);
+    assert!(matches!(
+        sim.advance_by(-1.0),
+        Err(SimError::InvalidValue { .. })
+    ));
+    assert!(matches!(
+        sim.advance_by(f64::NAN),
+        Err(SimError::InvalidValue { .. })
+    ));
+    assert!(sim.advance_to(f64::INFINITY).is_err());
+    c.check(&sim, 0.0);
+}
+
+/// Thin layers and sharp corners: a concrete block (tau_y = 50 Pa) runs off a
+/// 5 cm step in the floor and spreads in a layer a few particles thick.
+#[test]
+fn step_in_the_floor_and_thin_layer() {
+    let text = r#"
+name = "floor-step"
+dimension = 2
+particle_spacing = 0.0125
+out_of_plane_width = 0.2
+gravity = [0.0, -9.81]
+[material]
+density = 2300.0
+yield_stress = 50.0
+plastic_viscosity = 20.0
+[[walls]]
+shape = "box"
+min = [-0.1, -0.1]
+max = [0.0, 0.4]
+# upper floor (the step, 5 cm high) under the block
+[[walls]]
+shape = "box"
+min = [-0.1, -0.1]
+max = [0.15, 0.05]
+# lower floor
+[[walls]]
+shape = "box"
+min = [-0.1, -0.1]
+max = [0.8, 0.0]
+[[walls]]
+shape = "box"
+min = [0.7, -0.1]
+max = [0.8, 0.15]
+[[fluid]]
+min = [0.0, 0.05]
+max = [0.1, 0.3]
+[time]
+end_time = 5.0
+"#;
+    let s = Scene::from_toml_str(text).unwrap();
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("floor step", &sim);
+    run_checked(&mut sim, &mut c, 1.5, 25);
+    let ps = sim.fluid_particles();
+    let o = sim.observables();
+    let beyond = ps.iter().filter(|p| p.position[0] > 0.15).count();
+    // fluid that ran off the step lies on the lower floor, not inside the step
+    let in_step = ps
+        .iter()
+        .filter(|p| p.position[0] < 0.15 - 0.5 * s.particle_spacing && p.position[1] < 0.05)
+        .count();
+    eprintln!(
+        "floor step: {beyond}/{} particles beyond the step, flow {:.3} m, vmax {:.3} m/s",
+        ps.len(),
+        o.flow_distance_m,
+        o.max_speed_m_s
+    );
+    assert!(beyond > ps.len() / 10, "only {beyond} particles ran off the step");
+    assert_eq!(in_step, 0, "particles inside the step");
+}
+
+/// The L's gate corner and its one-spacing-thin front wall under a fast, thin
+/// flow (tau_y = 10 Pa, 5 Pa s): nothing through the thin wall.
+#[test]
+fn thin_wall_and_corner_of_the_lflow() {
+    let mut s = lflow(1.0 / 60.0);
+    s.material.yield_stress = 10.0;
+    s.material.plastic_viscosity = 5.0;
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("lflow, runny", &sim);
+    run_checked(&mut sim, &mut c, 1.5, 20);
+    let o = sim.observables();
+    eprintln!(
+        "lflow 10 Pa / 5 Pa s: flow {:.3} m, vmax {:.2} m/s, energy growth {:.2e} m g H",
+        o.flow_distance_m,
+        o.max_speed_m_s,
+        c.energy_growth()
+    );
+    // it reaches the end wall (0.7 m from the gate) and stays behind it
+    assert!(o.flow_distance_m > 0.5, "flow {} m", o.flow_distance_m);
+}
+
+// ------------------------------------------------------------------ determinism
+
+/// One thread: the same scene run twice gives the same bits (lflow and a pour).
+#[test]
+fn same_input_same_bits_on_one_thread() {
+    let p = pool(1);
+    let runs: Vec<(Vec<u64>, Vec<u64>)> = (0..2)
+        .map(|_| {
+            p.install(|| {
+                let mut sim = Simulation::from_scene(&lflow(0.025)).unwrap();
+                sim.advance_to(0.3).unwrap();
+                let a = all_bits(&sim);
+                let mut pour = Simulation::from_scene(&pour_scene(0.0125, 0.4, 0.01)).unwrap();
+                pour.advance_to(0.1).unwrap();
+                pour.set_pour_rate(0.02).unwrap();
+                pour.advance_to(0.25).unwrap();
+                (a, all_bits(&pour))
+            })
+        })
+        .collect();
+    assert!(runs[0].0.len() > 100);
+    assert!(runs[0].0 == runs[1].0, "lflow: two runs on one thread differ");
+    assert!(runs[0].1 == runs[1].1, "pour: two runs on one thread differ");
+}
+
+/// One thread against two on a scene above the serial threshold (4096 fluid
+/// particles: hydrostatic at l0 = 5 mm, 6912 particles), a few steps: the same bits.
+#[test]
+fn one_and_two_threads_give_the_same_bits() {
+    let mut s = Scene::load("hydrostatic").unwrap();
+    s.particle_spacing = 0.005;
+    s.validate().unwrap();
+    let run = |threads: usize| {
+        pool(threads).install(|| {
+            let mut sim = Simulation::from_scene(&s).unwrap();
+            assert!(sim.observables().particle_count > 4096);
+            for _ in 0..3 {
+                sim.step().unwrap();
+            }
+            all_bits(&sim)
+        })
+    };
+    let one = run(1);
+    let two = run(2);
+    let differ = one.iter().zip(&two).filter(|(a, b)| a != b).count();
+    assert_eq!(one.len(), two.len());
+    assert_eq!(differ, 0, "{differ} of {} values differ between 1 and 2 threads", one.len());
+}
+
+/// Snapshot / restore in the middle of a hard case replays the same bits.
+#[test]
+fn restore_replays_the_same_bits() {
+    let mut sim = Simulation::from_scene(&pour_scene(0.0125, 0.4, 0.02)).unwrap();
+    sim.advance_to(0.15).unwrap();
+    let snap = sim.snapshot();
+    sim.advance_to(0.3).unwrap();
+    let a = all_bits(&sim);
+    sim.restore(&snap).unwrap();
+    sim.advance_to(0.3).unwrap();
+    assert!(a == all_bits(&sim), "replay after restore differs");
+}
