@@ -185,7 +185,10 @@ fn main() {
             let mut s = lflow(l0);
             s.material.plastic_viscosity = eta;
             s.material.beta = 1e-4;
-            print(&format!("eta {eta:.0e} Pa s, beta 1e-4"), &run(&s, 1.0, V_LFLOW));
+            print(
+                &format!("eta {eta:.0e} Pa s, beta 1e-4"),
+                &run(&s, 1.0, V_LFLOW),
+            );
         }
     }
     if which == "all" || which == "dt" {

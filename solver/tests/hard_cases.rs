@@ -208,7 +208,10 @@ impl Checker {
         let l = self.label.clone();
         let o = sim.observables();
         let t = o.time_s;
-        assert!(observables_finite(&o), "{l}: t = {t}: non-finite observable {o:?}");
+        assert!(
+            observables_finite(&o),
+            "{l}: t = {t}: non-finite observable {o:?}"
+        );
         assert_eq!(o.escaped_particles, 0, "{l}: t = {t}: escaped particles");
         let ps = sim.fluid_particles();
         assert_eq!(ps.len(), o.particle_count, "{l}: t = {t}");
@@ -346,7 +349,10 @@ fn very_high_yield_stress_lflow_barely_moves() {
     }
     let (f125, _) = flows[0];
     let (f1000, v1000) = flows[1];
-    assert!(f125 > 0.15, "125 Pa should run out well past the gate in 1 s: {f125}");
+    assert!(
+        f125 > 0.15,
+        "125 Pa should run out well past the gate in 1 s: {f125}"
+    );
     assert!(
         f1000 < 0.5 * f125,
         "1000 Pa flows {f1000} m, not much less than 125 Pa ({f125} m)"
@@ -408,7 +414,10 @@ fn water_dam_break_hits_the_far_wall() {
         (c.e_max - c.e0) / c.e0,
         o.steps
     );
-    assert!(up > 0.2, "no run-up at the far wall: highest particle there at {up} m");
+    assert!(
+        up > 0.2,
+        "no run-up at the far wall: highest particle there at {up} m"
+    );
 }
 
 /// The same dam break after the run-up: the wave falls back and overturns. On
@@ -462,17 +471,57 @@ fn stiff_plugs_beta_1e_4_and_eta_1000() {
         assert!(o.max_speed_m_s < 2.5, "{label}: {} m/s", o.max_speed_m_s);
         if eta >= 1000.0 {
             // 1000 Pa s: a viscous column, far slower than the seed's 50 Pa s
-            assert!(o.flow_distance_m < 0.1, "{label}: flow {}", o.flow_distance_m);
+            assert!(
+                o.flow_distance_m < 0.1,
+                "{label}: flow {}",
+                o.flow_distance_m
+            );
         }
     }
 }
 
+/// The folder of the heavier hard-case scenes (not built-ins; loaded by path).
+fn hard_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/scenes/hard")
+}
+
+fn hard_scene(name: &str) -> Scene {
+    let p = hard_dir().join(format!("{name}.toml"));
+    Scene::load(p.to_str().unwrap()).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
 fn rest_layer() -> Scene {
-    Scene::load(&format!(
-        "{}/../examples/scenes/hard/rest-layer.toml",
-        env!("CARGO_MANIFEST_DIR")
-    ))
-    .unwrap()
+    hard_scene("rest-layer")
+}
+
+/// Every scene of examples/scenes/hard parses, is not a built-in, builds, and
+/// keeps the invariants over a few steps at its own spacing.
+#[test]
+fn hard_scene_files_parse_build_and_step() {
+    let mut n = 0;
+    for entry in std::fs::read_dir(hard_dir()).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().and_then(|e| e.to_str()) != Some("toml") {
+            continue;
+        }
+        n += 1;
+        let s = Scene::load(p.to_str().unwrap()).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        assert!(
+            concrete_mps::scene::builtin_text(&s.name).is_none(),
+            "{} is named like a built-in",
+            p.display()
+        );
+        let stem = p.file_stem().unwrap().to_str().unwrap();
+        assert_eq!(s.name, stem, "scene name and file name differ");
+        let mut sim = Simulation::from_scene(&s).unwrap();
+        let mut c = Checker::new(stem, &sim);
+        for _ in 0..5 {
+            sim.step().unwrap();
+        }
+        let u = s.inlet.as_ref().map(|_| 5.0).unwrap_or(0.0);
+        c.check(&sim, inlet_energy(&sim, u));
+    }
+    assert!(n >= 5, "only {n} hard scenes");
 }
 
 /// Run the settled layer to `t_end`; returns (max speed at the end, peak max speed,
@@ -508,12 +557,15 @@ fn settled_concrete_layer_stays_nearly_at_rest() {
     let (v_end, peak, drift) = run_rest_layer(4.0);
     assert!(v_end < 5e-3, "layer moves at {v_end} m/s");
     assert!(peak < 1e-2, "layer reached {peak} m/s at some point");
-    assert!(drift < 0.01, "mechanical energy of a layer at rest grew by {drift} x E0");
+    assert!(
+        drift < 0.01,
+        "mechanical energy of a layer at rest grew by {drift} x E0"
+    );
 }
 
 /// The issue's bound: below 1 mm/s at the end of a rest.
 #[test]
-#[ignore = "fails on main: a concrete layer at rest creeps at 1.7-3.4 mm/s (noise in the strain rate keeps ~25 % yielded)"]
+#[ignore = "fails on main: a concrete layer at rest creeps at 1.7-3.4 mm/s (strain-rate noise keeps 20-40 % of it yielded)"]
 fn settled_concrete_layer_below_1_mm_per_s() {
     let (v_end, _, _) = run_rest_layer(4.0);
     assert!(v_end < 1e-3, "layer moves at {v_end} m/s after 4 s");
@@ -628,7 +680,10 @@ fn pour_high_rate_into_empty_corner() {
                 o.poured_volume_m3
             );
         }
-        assert!(o.poured_volume_m3 <= q * o.time_s + 1e-12, "poured more than asked");
+        assert!(
+            o.poured_volume_m3 <= q * o.time_s + 1e-12,
+            "poured more than asked"
+        );
         if steps % 10 == 0 {
             c.check(&sim, inlet_energy(&sim, u));
         }
@@ -647,7 +702,11 @@ fn pour_high_rate_into_empty_corner() {
     assert!(o.particle_count > 100);
     // speeds stay near the jet plus the fall (sqrt(u^2 + 2 g h))
     let vcap = (u * u + 2.0 * 9.81 * 0.16).sqrt() * 1.5;
-    assert!(o.max_speed_m_s < vcap, "vmax {} m/s (cap {vcap})", o.max_speed_m_s);
+    assert!(
+        o.max_speed_m_s < vcap,
+        "vmax {} m/s (cap {vcap})",
+        o.max_speed_m_s
+    );
 }
 
 /// The rate jumps 0 -> maximum -> 0: no particle while 0, a jump on, a clean stop.
@@ -799,7 +858,11 @@ max_dt = 0.01
     assert_eq!(sim.time(), 60.0, "advance_by(60) did not land on 60 s");
     assert_eq!(o.time_s, 60.0);
     assert!(n >= 6000, "{n} sub-steps for 60 s at max_dt = 0.01");
-    assert!(o.max_speed_m_s < 1e-2, "still moving at {} m/s", o.max_speed_m_s);
+    assert!(
+        o.max_speed_m_s < 1e-2,
+        "still moving at {} m/s",
+        o.max_speed_m_s
+    );
 
     // tiny steps: 200 x 1e-6 s, each landing exactly, state nearly unchanged
     let before = sim.fluid_particles();
@@ -831,7 +894,10 @@ max_dt = 0.01
     // 2e-4 s at rest: a particle may move by at most g t^2 / 2 + v t, far below 1 um
     assert!(moved < 1e-6, "particles jumped {moved} m in 2e-4 s");
     // hydrostatic pressure of a 6 cm layer is ~1.4 kPa: tiny steps must not blow it up
-    assert!(pmax < 20.0 * 2300.0 * 9.81 * 0.06, "pressure {pmax} Pa after tiny steps");
+    assert!(
+        pmax < 20.0 * 2300.0 * 9.81 * 0.06,
+        "pressure {pmax} Pa after tiny steps"
+    );
     // zero and negative steps
     assert_eq!(sim.advance_by(0.0).unwrap(), 0);
     assert!(matches!(
@@ -850,41 +916,7 @@ max_dt = 0.01
 /// 5 cm step in the floor and spreads in a layer a few particles thick.
 #[test]
 fn step_in_the_floor_and_thin_layer() {
-    let text = r#"
-name = "floor-step"
-dimension = 2
-particle_spacing = 0.0125
-out_of_plane_width = 0.2
-gravity = [0.0, -9.81]
-[material]
-density = 2300.0
-yield_stress = 50.0
-plastic_viscosity = 20.0
-[[walls]]
-shape = "box"
-min = [-0.1, -0.1]
-max = [0.0, 0.4]
-# upper floor (the step, 5 cm high) under the block
-[[walls]]
-shape = "box"
-min = [-0.1, -0.1]
-max = [0.15, 0.05]
-# lower floor
-[[walls]]
-shape = "box"
-min = [-0.1, -0.1]
-max = [0.8, 0.0]
-[[walls]]
-shape = "box"
-min = [0.7, -0.1]
-max = [0.8, 0.15]
-[[fluid]]
-min = [0.0, 0.05]
-max = [0.1, 0.3]
-[time]
-end_time = 5.0
-"#;
-    let s = Scene::from_toml_str(text).unwrap();
+    let s = hard_scene("floor-step");
     let mut sim = Simulation::from_scene(&s).unwrap();
     let mut c = Checker::new("floor step", &sim);
     run_checked(&mut sim, &mut c, 1.5, 25);
@@ -902,7 +934,10 @@ end_time = 5.0
         o.flow_distance_m,
         o.max_speed_m_s
     );
-    assert!(beyond > ps.len() / 10, "only {beyond} particles ran off the step");
+    assert!(
+        beyond > ps.len() / 10,
+        "only {beyond} particles ran off the step"
+    );
     assert_eq!(in_step, 0, "particles inside the step");
 }
 
@@ -948,8 +983,14 @@ fn same_input_same_bits_on_one_thread() {
         })
         .collect();
     assert!(runs[0].0.len() > 100);
-    assert!(runs[0].0 == runs[1].0, "lflow: two runs on one thread differ");
-    assert!(runs[0].1 == runs[1].1, "pour: two runs on one thread differ");
+    assert!(
+        runs[0].0 == runs[1].0,
+        "lflow: two runs on one thread differ"
+    );
+    assert!(
+        runs[0].1 == runs[1].1,
+        "pour: two runs on one thread differ"
+    );
 }
 
 /// One thread against two on a scene above the serial threshold (4096 fluid
@@ -973,7 +1014,12 @@ fn one_and_two_threads_give_the_same_bits() {
     let two = run(2);
     let differ = one.iter().zip(&two).filter(|(a, b)| a != b).count();
     assert_eq!(one.len(), two.len());
-    assert_eq!(differ, 0, "{differ} of {} values differ between 1 and 2 threads", one.len());
+    assert_eq!(
+        differ,
+        0,
+        "{differ} of {} values differ between 1 and 2 threads",
+        one.len()
+    );
 }
 
 /// Snapshot / restore in the middle of a hard case replays the same bits.

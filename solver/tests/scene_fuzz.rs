@@ -307,9 +307,10 @@ fn refused_quickly(text: &str, field: &str) {
 #[test]
 fn spacing_for_1e12_particles_is_refused_quickly() {
     let lflow = Scene::load("lflow").unwrap();
-    let text = lflow
-        .to_toml()
-        .replace("particle_spacing = 0.008333333333333333", "particle_spacing = 1e-7");
+    let text = lflow.to_toml().replace(
+        "particle_spacing = 0.008333333333333333",
+        "particle_spacing = 1e-7",
+    );
     assert!(text.contains("particle_spacing = 1e-7"));
     refused_quickly(&text, "particle_spacing");
     // the same through the API: a spacing changed on a parsed scene
@@ -352,9 +353,13 @@ end_time = 1.0
         .replace("min = [0.0, 0.0, 0.0]", "min = [0.0, 0.0]")
         .replace("[100.0, 100.0, 100.0]", "[1e6, 1.0]");
     refused_quickly(&long, "particle_spacing");
-    let huge = long.replace("[1e6, 0.0]", "[1e300, 0.0]").replace("[1e6, 1.0]", "[1e300, 1.0]");
+    let huge = long
+        .replace("[1e6, 0.0]", "[1e300, 0.0]")
+        .replace("[1e6, 1.0]", "[1e300, 1.0]");
     refused_quickly(&huge, "particle_spacing");
-    let inf = long.replace("[1e6, 0.0]", "[1e308, 0.0]").replace("min = [-1.0, -1.0]", "min = [-1e308, -1.0]");
+    let inf = long
+        .replace("[1e6, 0.0]", "[1e308, 0.0]")
+        .replace("min = [-1.0, -1.0]", "min = [-1e308, -1.0]");
     let t0 = Instant::now();
     assert!(Scene::from_toml_str(&inf).is_err());
     assert!(t0.elapsed() < Duration::from_secs(1));
@@ -390,10 +395,18 @@ fn deep_nesting_and_long_values() {
         let t0 = Instant::now();
         let r = Scene::from_toml_str(&text);
         assert!(r.is_err(), "depth {depth} accepted");
-        assert!(t0.elapsed() < Duration::from_secs(1), "depth {depth}: {:?}", t0.elapsed());
+        assert!(
+            t0.elapsed() < Duration::from_secs(1),
+            "depth {depth}: {:?}",
+            t0.elapsed()
+        );
     }
     let long: Vec<String> = (0..200_000).map(|k| format!("{k}.0")).collect();
-    let text = base.replacen("gravity = [", &format!("gravity = [{}, ", long.join(", ")), 1);
+    let text = base.replacen(
+        "gravity = [",
+        &format!("gravity = [{}, ", long.join(", ")),
+        1,
+    );
     let t0 = Instant::now();
     match Scene::from_toml_str(&text) {
         Err(SceneError::Invalid { field, .. }) => assert_eq!(field, "gravity"),
@@ -413,10 +426,18 @@ fn deep_nesting_and_long_values() {
 fn wrong_types_name_the_field_and_position() {
     let base = Scene::load("lflow").unwrap().to_toml();
     let cases = [
-        ("particle_spacing = 0.008333333333333333", "particle_spacing = \"fine\"", "particle_spacing"),
+        (
+            "particle_spacing = 0.008333333333333333",
+            "particle_spacing = \"fine\"",
+            "particle_spacing",
+        ),
         ("dimension = 2", "dimension = 2.5", "dimension"),
         ("dimension = 2", "dimension = -2", "dimension"),
-        ("yield_stress = 125.0", "yield_stress = [125.0]", "yield_stress"),
+        (
+            "yield_stress = 125.0",
+            "yield_stress = [125.0]",
+            "yield_stress",
+        ),
         ("stop_rule = true", "stop_rule = 1", "stop_rule"),
         ("wall_layers = 2", "wall_layers = 4294967296", "wall_layers"),
     ];
@@ -425,7 +446,10 @@ fn wrong_types_name_the_field_and_position() {
         let text = base.replacen(from, to, 1);
         match Scene::from_toml_str(&text) {
             Err(SceneError::Parse(msg)) => {
-                assert!(msg.contains(field), "{to}: message does not name {field}: {msg}");
+                assert!(
+                    msg.contains(field),
+                    "{to}: message does not name {field}: {msg}"
+                );
                 assert!(msg.contains("line"), "{to}: no position: {msg}");
             }
             other => panic!("{to}: expected a parse error, got {other:?}"),
