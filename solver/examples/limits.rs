@@ -71,7 +71,7 @@ fn run(scene: &Scene, t_end: f64, v_bound: f64) -> Outcome {
         if o.escaped_particles > 0 && first_escape.is_none() {
             first_escape = Some(o.time_s);
         }
-        if !(o.max_speed_m_s < v_bound) {
+        if o.max_speed_m_s.is_nan() || o.max_speed_m_s >= v_bound {
             out.ok = false;
             out.why = format!(
                 "speed {:.3e} m/s > bound {v_bound:.2} at t = {:.4}",
