@@ -359,7 +359,7 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
         })
         .collect();
 
-    // Domain: the lattice box widened by half its extent upward and a quarter elsewhere.
+    // Domain: the lattice box widened by a quarter of its extent, and by a full extent upward.
     let mut domain_lo = SVector::<f64, D>::zeros();
     let mut domain_hi = SVector::<f64, D>::zeros();
     for k in 0..D {
@@ -374,7 +374,8 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
         .min_by(|a, b| a.1.total_cmp(b.1))
         .map(|(k, _)| k)
         .unwrap_or(D - 1);
-    domain_hi[up] += 0.25 * (lat_hi[up] - lat_lo[up]);
+    // Splash from a run-up on a wall rises high: leave a full extent above.
+    domain_hi[up] += 0.75 * (lat_hi[up] - lat_lo[up]);
 
     Ok(Built {
         particles,

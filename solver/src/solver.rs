@@ -397,6 +397,8 @@ impl<const D: usize> Solver<D> {
             self.x_star[fs + f] += self.u_star[f] * dt;
         }
 
+        self.collide(dt, true);
+
         // 3. number density and PPE at x*
         pressure::number_density(
             &self.kernel,
@@ -447,7 +449,7 @@ impl<const D: usize> Solver<D> {
         }
 
         // 5. collision guard
-        self.collide(dt);
+        self.collide(dt, false);
 
         // 6. divergence check: refuse the step, keep the previous state
         let bad = (fs..self.p.len()).any(|i| {
@@ -490,14 +492,21 @@ impl<const D: usize> Solver<D> {
 
     /// Collision guard of MPS-Basic: particles closer than `collision_distance l0`
     /// and approaching exchange an impulse with restitution e (walls: infinite mass).
-    fn collide(&mut self, dt: f64) {
+    /// Applied to the predicted state (x*, u*) before the PPE, as in the
+    /// textbook code, so a near-coincident pair never reaches the number density
+    /// (w = re/r - 1 is singular at r = 0), and again after the correction.
+    fn collide(&mut self, dt: f64, predicted: bool) {
         let fs = self.p.fluid_start();
         let nf = self.p.n_fluid();
         let first = self.p.n_dummy;
         let dc = self.spec.collision_distance * self.kernel.l0;
         let e = self.spec.restitution;
-        let p = &self.p;
         let nbr = &self.nbr;
+        let (pos, vel): (&[SVector<f64, D>], &[SVector<f64, D>]) = if predicted {
+            (&self.x_star, &self.u_star)
+        } else {
+            (&self.p.pos, &self.p.vel[fs..])
+        };
         let mut dv = vec![SVector::<f64, D>::zeros(); nf];
         par::fill(&mut dv, |f| {
             let i = fs + f;
@@ -507,14 +516,18 @@ impl<const D: usize> Solver<D> {
                 if j < first {
                     continue;
                 }
-                let d = p.pos[j] - p.pos[i];
+                let d = pos[j] - pos[i];
                 let r = d.norm();
                 if r >= dc || r == 0.0 {
                     continue;
                 }
                 let n = d / r;
-                let vj = if j >= fs { p.vel[j] } else { SVector::zeros() };
-                let approach = (p.vel[i] - vj).dot(&n);
+                let vj = if j >= fs {
+                    vel[j - fs]
+                } else {
+                    SVector::zeros()
+                };
+                let approach = (vel[f] - vj).dot(&n);
                 if approach > 0.0 {
                     let share = if j >= fs { 0.5 } else { 1.0 };
                     acc -= n * ((1.0 + e) * share * approach);
@@ -524,8 +537,13 @@ impl<const D: usize> Solver<D> {
         });
         for f in 0..nf {
             if dv[f] != SVector::<f64, D>::zeros() {
-                self.p.vel[fs + f] += dv[f];
-                self.p.pos[fs + f] += dv[f] * dt;
+                if predicted {
+                    self.u_star[f] += dv[f];
+                    self.x_star[fs + f] += dv[f] * dt;
+                } else {
+                    self.p.vel[fs + f] += dv[f];
+                    self.p.pos[fs + f] += dv[f] * dt;
+                }
             }
         }
     }

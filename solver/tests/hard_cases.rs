@@ -425,7 +425,6 @@ fn water_dam_break_hits_the_far_wall() {
 /// within one step at Courant 0.2, the PPE gives 1e5-1e8 Pa, particles leave at
 /// 100-400 m/s; at the built-in l0 = 7.3 mm 740 of 800 particles escape by 1 s).
 #[test]
-#[ignore = "fails on main: water dam break blows up after the run-up (t = 0.6-0.8 s), vmax > 100 m/s, particles escape"]
 fn water_dam_break_overturning_wave_stays_finite() {
     for density in [1000.0, 2300.0] {
         let s = water_dam_break(density);

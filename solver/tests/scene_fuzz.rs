@@ -368,7 +368,6 @@ end_time = 1.0
 /// `solver.max_particles` is the scene's own ceiling, but raising it to u64::MAX
 /// must not let a 1e12-particle lattice through to the allocation in setup::build.
 #[test]
-#[ignore = "bug: validate() accepts solver.max_particles up to u64::MAX, so l0 = 1e-7 m passes and from_scene would allocate ~5e13 lattice flags"]
 fn raised_max_particles_does_not_disable_the_size_guard() {
     let lflow = Scene::load("lflow").unwrap();
     let mut s = lflow.clone();
@@ -476,7 +475,6 @@ fn load_refuses_non_files() {
 /// A scene path that never ends (a character device, a FIFO fed forever) must be
 /// refused after a bounded read, not read into memory until it runs out.
 #[test]
-#[ignore = "bug: Scene::load uses fs::read_to_string with no size limit; /dev/zero is read until memory runs out"]
 fn load_of_an_endless_file_is_bounded() {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {

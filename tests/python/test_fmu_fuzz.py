@@ -477,8 +477,6 @@ def test_random_fmi2_call_sequences(unzipdir, tmp_path):
     assert not failures, "\n".join(f"seed {s} ({kind}): {p[:5]}" for s, kind, p in failures[:10])
 
 
-@pytest.mark.xfail(strict=True, reason="bug: Scene::load reads a scene path with no size limit; "
-                   "scene = /dev/zero is read until the allocation fails (solver/src/scene/mod.rs, Scene::load)")
 def test_scene_path_to_an_endless_file_is_refused(unzipdir, tmp_path):
     """The master sets `scene` to a device that never ends: the FMU must refuse it
     (fmi2Error, logged) instead of reading it into memory. Run under a 3 GiB

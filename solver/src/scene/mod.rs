@@ -18,6 +18,26 @@ use crate::rheology::RheologyModel;
 /// Hard ceiling on the particle count a scene may ask for (before any allocation).
 pub const DEFAULT_MAX_PARTICLES: u64 = 5_000_000;
 
+/// Largest scene file read (bytes): a path to a device or an endless file is refused.
+pub const MAX_SCENE_FILE_BYTES: u64 = 16 << 20;
+
+/// Read a text file of at most `limit` bytes.
+fn read_bounded(path: &str, limit: u64) -> Result<String, String> {
+    use std::io::Read;
+    let f = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let mut buf = Vec::new();
+    f.take(limit + 1)
+        .read_to_end(&mut buf)
+        .map_err(|e| e.to_string())?;
+    if buf.len() as u64 > limit {
+        return Err(format!(
+            "the file is larger than {} MiB; not a scene file",
+            limit >> 20
+        ));
+    }
+    String::from_utf8(buf).map_err(|_| "the file is not UTF-8 text".to_string())
+}
+
 /// A complete, validated description of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -360,8 +380,8 @@ impl Scene {
         if let Some(text) = builtin_text(name_or_path) {
             return Scene::from_toml_str(text);
         }
-        let text = std::fs::read_to_string(name_or_path)
-            .map_err(|e| SceneError::Unknown(name_or_path.to_string(), e.to_string()))?;
+        let text = read_bounded(name_or_path, MAX_SCENE_FILE_BYTES)
+            .map_err(|e| SceneError::Unknown(name_or_path.to_string(), e))?;
         Scene::from_toml_str(&text)
     }
 

@@ -5,6 +5,10 @@ use crate::error::SceneError;
 
 type R = Result<(), SceneError>;
 
+/// No scene may raise `solver.max_particles` beyond this (memory of ~1 KiB per
+/// particle: 1e8 particles is ~100 GiB, far past this machine).
+pub const MAX_PARTICLES_CEILING: u64 = 100_000_000;
+
 fn finite(field: &str, v: f64) -> R {
     if v.is_finite() {
         Ok(())
@@ -312,8 +316,14 @@ pub(super) fn validate(s: &Scene) -> R {
     }
     in_range("solver.collision_distance", v.collision_distance, 0.0, 1.0)?;
     in_range("solver.restitution", v.restitution, 0.0, 1.0)?;
-    if v.max_particles == 0 {
-        return Err(SceneError::invalid("solver.max_particles", "must be > 0"));
+    if v.max_particles == 0 || v.max_particles > MAX_PARTICLES_CEILING {
+        return Err(SceneError::invalid(
+            "solver.max_particles",
+            format!(
+                "must lie in 1..={MAX_PARTICLES_CEILING}, got {}",
+                v.max_particles
+            ),
+        ));
     }
 
     // Size check before anything is allocated: lattice points of the bounding box.
