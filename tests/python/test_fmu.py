@@ -459,7 +459,8 @@ def test_mcap_path_is_checked(fmu_slave, tmp_path):
     s.set(mcap_path=str(tmp_path / "run.mcap"))
     s.fmu.exitInitializationMode()
     s.step(0.1)
-    s.step(0.5)
+    for _ in range(12):
+        s.step(0.05)  # one frame per communication step, at most every 0.05 s
     s.fmu.terminate()
     s.free()
     # The run is recorded as the node records it: ros2 profile, the four topics,
