@@ -4,6 +4,7 @@ pub mod output;
 pub mod plots;
 pub mod run;
 pub mod sweep;
+pub mod validate;
 
 use clap::{Parser, Subcommand};
 
@@ -47,6 +48,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Run the L-flow test for several yield values (the seed's Fig. 8).
     Sweep(sweep::SweepArgs),
+    /// Run the known-answer cases at several resolutions: validation.json, VALIDATION.md, work-precision plot.
+    Validate(validate::ValidateArgs),
     /// List the built-in scenes; with a name, print its TOML.
     Scenes {
         /// Print this scene's TOML text
