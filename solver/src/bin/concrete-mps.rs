@@ -1,7 +1,7 @@
 //! The `concrete-mps` command line.
 
 use clap::Parser;
-use concrete_mps::cli::{run, sweep, Cli, Command};
+use concrete_mps::cli::{bench, run, sweep, Cli, Command};
 use concrete_mps::scene::{builtin_text, BUILTINS};
 use concrete_mps::Scene;
 
@@ -14,6 +14,7 @@ fn main() {
             }
         }),
         Command::Sweep(args) => sweep::sweep(&args),
+        Command::Bench(args) => bench::bench(&args),
         Command::Scenes { name } => match name {
             Some(n) => match builtin_text(&n) {
                 Some(t) => {

@@ -1,5 +1,6 @@
 //! The `concrete-mps` command line: run, sweep, scenes.
 
+pub mod bench;
 pub mod output;
 pub mod plots;
 pub mod run;
@@ -47,6 +48,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Run the L-flow test for several yield values (the seed's Fig. 8).
     Sweep(sweep::SweepArgs),
+    /// Time per step, particle-steps per second, phases, memory and real-time factor.
+    Bench(bench::BenchArgs),
     /// List the built-in scenes; with a name, print its TOML.
     Scenes {
         /// Print this scene's TOML text

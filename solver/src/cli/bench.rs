@@ -1,0 +1,621 @@
+//! `concrete-mps bench`: time per step and particle-steps per second from about 1e3
+//! to 1e5 particles (2D dam break, threads 1 and 2), the share of each phase, PPE
+//! iterations, memory per particle, and the real-time factor of `lflow` and
+//! `channel-pour` (issue 7, measurement half).
+//!
+//! Counting: a "particle" here is every particle the solver carries, fluid plus
+//! wall plus dummy (`observables().particle_count + wall_particle_count()`), both
+//! for the size of a case and for particle-steps per second.
+//!
+//! Memory: the resident set (VmRSS of /proc/self/status) is read just before a
+//! simulation is built and again after its warm-up steps (so the matrices and
+//! neighbour lists are allocated); the difference divided by the particle count is
+//! the figure. Sizes run from the largest down, so the largest case is measured on
+//! a heap that has not yet been grown by another case.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::{json, Map, Value};
+
+use crate::{Scene, Simulation};
+
+#[derive(Args, Debug, Clone)]
+pub struct BenchArgs {
+    /// Write every figure to this JSON file
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Write the tables as Markdown to this file (e.g. docs/BENCH.md)
+    #[arg(long, value_name = "FILE")]
+    pub markdown: Option<PathBuf>,
+    /// Only the two smallest sizes and short real-time runs (a smoke test)
+    #[arg(long)]
+    pub quick: bool,
+    /// Measured steps per case (after the warm-up)
+    #[arg(long, default_value_t = 30)]
+    pub steps: usize,
+    /// Warm-up steps per case (not timed; the first PPE solves from zero pressure are slow)
+    #[arg(long, default_value_t = 5)]
+    pub warmup: usize,
+    /// Comma-separated thread counts
+    #[arg(long, value_delimiter = ',', default_value = "1,2")]
+    pub threads: Vec<usize>,
+    /// Comma-separated target particle counts (fluid + wall), overriding the default sizes
+    #[arg(long, value_delimiter = ',')]
+    pub sizes: Vec<usize>,
+    /// Simulated seconds of `lflow` (it also ends at its stop rule)
+    #[arg(long, default_value_t = 10.0)]
+    pub lflow_time: f64,
+    /// Simulated seconds of `channel-pour`
+    #[arg(long, default_value_t = 5.0)]
+    pub channel_time: f64,
+    /// Skip the real-time-factor runs
+    #[arg(long)]
+    pub no_realtime: bool,
+    /// No progress bar and no tables on stdout
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The default sizes (fluid + wall particles).
+pub const SIZES: [usize; 5] = [1_000, 3_000, 10_000, 30_000, 100_000];
+
+/// Everything one bench run needs, independent of the command line (used by tests).
+#[derive(Debug, Clone)]
+pub struct BenchConfig {
+    pub sizes: Vec<usize>,
+    pub threads: Vec<usize>,
+    pub warmup: usize,
+    pub steps: usize,
+    /// (scene, simulated seconds) for the real-time factor
+    pub realtime: Vec<(String, f64)>,
+    pub progress: bool,
+}
+
+impl BenchConfig {
+    pub fn from_args(a: &BenchArgs) -> BenchConfig {
+        let sizes = if !a.sizes.is_empty() {
+            a.sizes.clone()
+        } else if a.quick {
+            SIZES[..2].to_vec()
+        } else {
+            SIZES.to_vec()
+        };
+        let (lt, ct) = if a.quick {
+            (a.lflow_time.min(0.2), a.channel_time.min(0.2))
+        } else {
+            (a.lflow_time, a.channel_time)
+        };
+        let realtime = if a.no_realtime {
+            Vec::new()
+        } else {
+            vec![("lflow".to_string(), lt), ("channel-pour".to_string(), ct)]
+        };
+        BenchConfig {
+            sizes,
+            threads: a.threads.clone(),
+            warmup: a.warmup,
+            steps: if a.quick { a.steps.min(10) } else { a.steps },
+            realtime,
+            progress: !a.quiet,
+        }
+    }
+}
+
+/// 1-, 5- and 15-minute load averages (from /proc/loadavg; zeros where unreadable).
+pub fn loadavg() -> [f64; 3] {
+    let s = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let mut v = s.split_whitespace().map(|x| x.parse().unwrap_or(0.0));
+    [
+        v.next().unwrap_or(0.0),
+        v.next().unwrap_or(0.0),
+        v.next().unwrap_or(0.0),
+    ]
+}
+
+/// A field of /proc/self/status in bytes (VmRSS, VmHWM); None off Linux.
+pub fn proc_status_bytes(field: &str) -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with(field))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// CPU time (user + system, all threads) of this process in seconds, from
+/// /proc/self/stat (clock ticks taken as 100 per second, as on Linux); None elsewhere.
+pub fn process_cpu_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = &s[s.rfind(')')? + 1..];
+    let v: Vec<&str> = rest.split_whitespace().collect();
+    let ut: f64 = v.get(11)?.parse().ok()?;
+    let st: f64 = v.get(12)?.parse().ok()?;
+    Some((ut + st) / 100.0)
+}
+
+fn pool(n: usize) -> Result<rayon::ThreadPool, String> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .map_err(|e| format!("thread pool of {n}: {e}"))
+}
+
+fn total_particles(sim: &Simulation) -> usize {
+    sim.observables().particle_count + sim.wall_particle_count()
+}
+
+/// The dam-break scene with its spacing scaled so that fluid + wall particles come
+/// near `target` (the wall count grows like 1/l, the fluid like 1/l^2: a few tries).
+pub fn sized_dam_break(target: usize) -> Result<(Scene, Simulation), String> {
+    let base = Scene::builtin("dam-break").ok_or("no built-in scene `dam-break`")?;
+    let area: f64 = base
+        .fluid
+        .iter()
+        .map(|b| (b.max[0] - b.min[0]) * (b.max[1] - b.min[1]))
+        .sum();
+    let mut l = (area / target as f64).sqrt();
+    let mut best: Option<(Scene, Simulation, f64)> = None;
+    for _ in 0..4 {
+        let mut scene = base.clone();
+        scene.particle_spacing = l;
+        scene.validate().map_err(|e| e.to_string())?;
+        let sim = Simulation::from_scene(&scene).map_err(|e| e.to_string())?;
+        let n = total_particles(&sim) as f64;
+        let miss = (n / target as f64).ln().abs();
+        let done = miss < 0.03;
+        l *= (n / target as f64).sqrt();
+        if best.as_ref().is_none_or(|b| miss < b.2) {
+            best = Some((scene, sim, miss));
+        }
+        if done {
+            break;
+        }
+    }
+    let (scene, sim, _) = best.ok_or("no dam-break case built")?;
+    Ok((scene, sim))
+}
+
+/// Least-squares slope of ln y against ln x.
+pub fn loglog_slope(xy: &[(f64, f64)]) -> Option<f64> {
+    let pts: Vec<(f64, f64)> = xy
+        .iter()
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0)
+        .map(|(x, y)| (x.ln(), y.ln()))
+        .collect();
+    if pts.len() < 2 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let mx = pts.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
+fn bar(progress: bool, len: u64) -> ProgressBar {
+    if !progress {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(len);
+    b.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    b
+}
+
+/// One scaling case: build, warm up, time `steps` steps.
+fn scaling_case(target: usize, threads: usize, c: &BenchConfig, pb: &ProgressBar) -> Value {
+    let run = || -> Result<Value, String> {
+        let load_before = loadavg();
+        let rss0 = proc_status_bytes("VmRSS");
+        let t_build = Instant::now();
+        let (scene, mut sim) = sized_dam_break(target)?;
+        let build_s = t_build.elapsed().as_secs_f64();
+        let fluid = sim.observables().particle_count;
+        let wall = sim.wall_particle_count();
+        let n = fluid + wall;
+        pb.set_message(format!("dam break N = {n}, {threads} thread(s): warm-up"));
+        for _ in 0..c.warmup {
+            sim.step().map_err(|e| e.to_string())?;
+        }
+        let rss1 = proc_status_bytes("VmRSS");
+        pb.set_message(format!("dam break N = {n}, {threads} thread(s)"));
+        let t_sim0 = sim.time();
+        let mut ph = [0.0f64; 4];
+        let mut ppe = 0usize;
+        let mut visc = 0usize;
+        let mut particle_steps = 0.0f64;
+        let cpu0 = process_cpu_s();
+        let t0 = Instant::now();
+        for _ in 0..c.steps {
+            let n_now = total_particles(&sim) as f64;
+            sim.step().map_err(|e| e.to_string())?;
+            particle_steps += n_now;
+            let p = sim.phase_times();
+            ph[0] += p.neighbors;
+            ph[1] += p.viscosity;
+            ph[2] += p.ppe_assembly_and_solve;
+            ph[3] += p.rest;
+            let o = sim.observables();
+            ppe += o.ppe_iterations;
+            visc += o.viscosity_iterations;
+            pb.inc(1);
+        }
+        let wall_s = t0.elapsed().as_secs_f64();
+        let cpu_s = match (cpu0, process_cpu_s()) {
+            (Some(a), Some(b)) => Some(b - a),
+            _ => None,
+        };
+        let load_after = loadavg();
+        let steps = c.steps.max(1) as f64;
+        let phase_sum: f64 = ph.iter().sum();
+        let share = |x: f64| if phase_sum > 0.0 { x / phase_sum } else { 0.0 };
+        let mem = match (rss0, rss1) {
+            (Some(a), Some(b)) => json!(b.saturating_sub(a) as f64 / n as f64),
+            _ => Value::Null,
+        };
+        Ok(json!({
+            "target_particles": target,
+            "spacing_m": scene.particle_spacing,
+            "fluid_particles": fluid,
+            "wall_particles": wall,
+            "particles": n,
+            "threads": threads,
+            "warmup_steps": c.warmup,
+            "steps": c.steps,
+            "build_s": build_s,
+            "wall_s": wall_s,
+            "time_per_step_s": wall_s / steps,
+            "cpu_s": cpu_s,
+            "cpu_per_step_s": cpu_s.map(|x| x / steps),
+            "particle_steps_per_s": particle_steps / wall_s,
+            "particle_steps_per_s_per_thread": particle_steps / wall_s / threads as f64,
+            "simulated_s": sim.time() - t_sim0,
+            "dt_s": sim.observables().dt_s,
+            "ppe_iterations_per_step": ppe as f64 / steps,
+            "viscosity_iterations_per_step": visc as f64 / steps,
+            "phase_s": {
+                "neighbors": ph[0],
+                "viscosity": ph[1],
+                "ppe_assembly_and_solve": ph[2],
+                "rest": ph[3],
+            },
+            "phase_share": {
+                "neighbors": share(ph[0]),
+                "viscosity": share(ph[1]),
+                "ppe_assembly_and_solve": share(ph[2]),
+                "rest": share(ph[3]),
+            },
+            "phase_sum_over_wall": phase_sum / wall_s,
+            "rss_growth_bytes_per_particle": mem,
+            "vm_hwm_bytes": proc_status_bytes("VmHWM"),
+            "loadavg_before": load_before,
+            "loadavg_after": load_after,
+        }))
+    };
+    match pool(threads).and_then(|p| p.install(run)) {
+        Ok(v) => v,
+        Err(e) => json!({"target_particles": target, "threads": threads, "error": e}),
+    }
+}
+
+/// One real-time-factor run: a built-in scene to `sim_time` or its stop rule.
+fn realtime_case(name: &str, sim_time: f64, threads: usize, pb: &ProgressBar) -> Value {
+    let run = || -> Result<Value, String> {
+        let mut scene = Scene::load(name).map_err(|e| e.to_string())?;
+        let end = sim_time.min(scene.time.end_time);
+        scene.time.end_time = end;
+        let load_before = loadavg();
+        let t_build = Instant::now();
+        let mut sim = Simulation::from_scene(&scene).map_err(|e| e.to_string())?;
+        let build_s = t_build.elapsed().as_secs_f64();
+        pb.set_message(format!("{name} to {end} s, {threads} thread(s)"));
+        let cpu0 = process_cpu_s();
+        let t0 = Instant::now();
+        let mut particle_steps = 0.0;
+        let mut steps = 0u64;
+        let mut max_n = 0usize;
+        while sim.time() < end - 1e-12 {
+            let n = total_particles(&sim);
+            max_n = max_n.max(n);
+            sim.step().map_err(|e| e.to_string())?;
+            particle_steps += n as f64;
+            steps += 1;
+            if scene.time.stop_rule && sim.observables().stopped {
+                break;
+            }
+        }
+        let wall_s = t0.elapsed().as_secs_f64();
+        let cpu_s = match (cpu0, process_cpu_s()) {
+            (Some(a), Some(b)) => Some(b - a),
+            _ => None,
+        };
+        let o = sim.observables();
+        pb.inc(1);
+        Ok(json!({
+            "scene": name,
+            "threads": threads,
+            "requested_s": end,
+            "simulated_s": o.time_s,
+            "stopped_by_rule": o.stopped,
+            "stop_time_s": o.stop_time_s,
+            "build_s": build_s,
+            "wall_s": wall_s,
+            "wall_with_build_s": wall_s + build_s,
+            "cpu_s": cpu_s,
+            "realtime_factor": o.time_s / wall_s,
+            "steps": steps,
+            "fluid_particles_end": o.particle_count,
+            "wall_particles": sim.wall_particle_count(),
+            "max_particles": max_n,
+            "particle_steps_per_s": particle_steps / wall_s,
+            "flow_distance_m": o.flow_distance_m,
+            "loadavg_before": load_before,
+            "loadavg_after": loadavg(),
+        }))
+    };
+    match pool(threads).and_then(|p| p.install(run)) {
+        Ok(v) => v,
+        Err(e) => json!({"scene": name, "threads": threads, "error": e}),
+    }
+}
+
+fn f(v: &Value, k: &str) -> f64 {
+    v.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN)
+}
+
+/// Run the whole benchmark; the JSON report.
+pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
+    if c.sizes.is_empty() || c.threads.is_empty() {
+        return Err("bench needs at least one size and one thread count".into());
+    }
+    if c.threads.contains(&0) {
+        return Err("--threads: a thread count must be >= 1".into());
+    }
+    let started = Instant::now();
+    let load_start = loadavg();
+    let mut sizes = c.sizes.clone();
+    sizes.sort_unstable_by(|a, b| b.cmp(a));
+    let work =
+        (sizes.len() * c.threads.len() * c.steps + c.realtime.len() * c.threads.len()) as u64;
+    let pb = bar(c.progress, work);
+
+    let mut cases = Vec::new();
+    for &s in &sizes {
+        for &t in &c.threads {
+            cases.push(scaling_case(s, t, c, &pb));
+        }
+    }
+    cases.sort_by_key(|v| {
+        (
+            v.get("particles").and_then(Value::as_u64).unwrap_or(0),
+            v.get("threads").and_then(Value::as_u64).unwrap_or(0),
+        )
+    });
+    let mut realtime = Vec::new();
+    for (name, t) in &c.realtime {
+        for &th in &c.threads {
+            realtime.push(realtime_case(name, *t, th, &pb));
+        }
+    }
+    pb.finish_and_clear();
+
+    for v in cases.iter().chain(realtime.iter()) {
+        if let Some(e) = v.get("error") {
+            return Err(format!("bench case {v}: {e}"));
+        }
+    }
+
+    // particle_steps_per_s per particle count and thread count
+    let mut psps = Map::new();
+    for v in &cases {
+        let n = v["particles"].to_string();
+        let t = v["threads"].to_string();
+        let e = psps.entry(n).or_insert_with(|| Value::Object(Map::new()));
+        if let Value::Object(m) = e {
+            m.insert(t, json!(f(v, "particle_steps_per_s")));
+        }
+    }
+    // fitted exponent of time per step against N, per thread count
+    let mut exponent = Map::new();
+    for &t in &c.threads {
+        let xy: Vec<(f64, f64)> = cases
+            .iter()
+            .filter(|v| v["threads"].as_u64() == Some(t as u64))
+            .map(|v| (f(v, "particles"), f(v, "time_per_step_s")))
+            .collect();
+        exponent.insert(t.to_string(), json!(loglog_slope(&xy)));
+    }
+    // speed-up of the largest thread count over 1 at the largest N
+    let largest = cases
+        .iter()
+        .filter_map(|v| v["particles"].as_u64())
+        .max()
+        .unwrap_or(0);
+    let at = |t: usize| {
+        cases
+            .iter()
+            .find(|v| {
+                v["particles"].as_u64() == Some(largest) && v["threads"].as_u64() == Some(t as u64)
+            })
+            .map(|v| f(v, "time_per_step_s"))
+    };
+    let tmax = *c.threads.iter().max().unwrap_or(&1);
+    let speedup = match (at(1), at(tmax)) {
+        (Some(a), Some(b)) if tmax > 1 => Some(a / b),
+        _ => None,
+    };
+    // memory: the largest case at the first thread count (measured on the fresh heap)
+    let mem_case = cases.iter().find(|v| {
+        v["particles"].as_u64() == Some(largest)
+            && v["threads"].as_u64() == Some(c.threads[0] as u64)
+    });
+    let mem_per_particle = mem_case.and_then(|v| v["rss_growth_bytes_per_particle"].as_f64());
+    // PPS per core at the size nearest 1e4
+    let near_1e4 = cases
+        .iter()
+        .filter(|v| v["threads"].as_u64() == Some(1))
+        .min_by(|a, b| {
+            let da = (f(a, "particles") / 1e4).ln().abs();
+            let db = (f(b, "particles") / 1e4).ln().abs();
+            da.total_cmp(&db)
+        })
+        .map(|v| (f(v, "particles"), f(v, "particle_steps_per_s")));
+    let lflow = realtime
+        .iter()
+        .filter(|v| v["scene"] == "lflow")
+        .map(|v| f(v, "wall_s"))
+        .fold(f64::NAN, f64::min);
+
+    let cpus = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    Ok(json!({
+        "tool": "concrete-mps bench",
+        "version": env!("CARGO_PKG_VERSION"),
+        "unix_time_s": std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0),
+        "cpus": cpus,
+        "loadavg_start": load_start,
+        "loadavg_end": loadavg(),
+        "total_wall_s": started.elapsed().as_secs_f64(),
+        "counting": "particles = fluid + wall + dummy particles; particle-steps per second = sum over the timed steps of that count / wall time of those steps",
+        "cpu_note": "cpu_s = user + system time of the whole process (all threads) from /proc/self/stat, 10 ms ticks; with other jobs on the machine it shows the work, wall time shows what the user waits",
+        "memory_method": "VmRSS from /proc/self/status before building the case and after its warm-up steps; growth / particles. Sizes run largest first so the largest case starts on a heap no other case grew",
+        "phases_note": "phase_times() splits a step into neighbours, viscosity, PPE assembly + solve (one figure: the API does not split assembly from solve) and the rest",
+        "scene": "dam-break (Martin & Moyce water column) with particle_spacing scaled",
+        "warmup_steps": c.warmup,
+        "steps": c.steps,
+        "scaling": cases,
+        "particle_steps_per_s": psps,
+        "time_per_step_exponent": exponent,
+        "largest_particles": largest,
+        "speedup_at_largest": speedup,
+        "speedup_threads": tmax,
+        "memory_bytes_per_particle": mem_per_particle,
+        "realtime": realtime,
+        "targets": {
+            "lflow_wall_s_under_0_5": lflow,
+            "particle_steps_per_s_per_core_near_1e4_at_least_1e6": near_1e4.map(|x| json!({"particles": x.0, "value": x.1})),
+            "time_per_step_exponent_at_most_1_15": exponent.get("1").cloned(),
+            "speedup_2_threads_at_1e5_at_least_1_7": speedup,
+            "memory_bytes_per_particle_under_1024": mem_per_particle,
+        },
+    }))
+}
+
+fn fmt_load(v: &Value) -> String {
+    let a = v["loadavg_before"][0].as_f64().unwrap_or(f64::NAN);
+    let b = v["loadavg_after"][0].as_f64().unwrap_or(f64::NAN);
+    format!("{a:.2} → {b:.2}")
+}
+
+/// The tables of a report as Markdown.
+pub fn markdown(r: &Value) -> String {
+    let mut s = String::new();
+    s.push_str("### Scaling: 2D dam break, spacing scaled\n\n");
+    s.push_str(&format!(
+        "{} warm-up steps (untimed), then {} timed steps per case. Particles = fluid + wall + dummy.\n\n",
+        r["warmup_steps"], r["steps"]
+    ));
+    s.push_str("| particles (fluid + wall) | threads | time/step (ms) | CPU/step (ms) | particle-steps/s | per thread | PPE it./step | visc. it./step | neighbours | viscosity | PPE asm+solve | rest | load 1 min |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    if let Some(cases) = r["scaling"].as_array() {
+        for v in cases {
+            let sh = &v["phase_share"];
+            let pc = |k: &str| 100.0 * sh[k].as_f64().unwrap_or(f64::NAN);
+            s.push_str(&format!(
+                "| {} ({} + {}) | {} | {:.2} | {:.2} | {:.3e} | {:.3e} | {:.1} | {:.1} | {:.0} % | {:.0} % | {:.0} % | {:.0} % | {} |\n",
+                v["particles"],
+                v["fluid_particles"],
+                v["wall_particles"],
+                v["threads"],
+                1e3 * f(v, "time_per_step_s"),
+                1e3 * f(v, "cpu_per_step_s"),
+                f(v, "particle_steps_per_s"),
+                f(v, "particle_steps_per_s_per_thread"),
+                f(v, "ppe_iterations_per_step"),
+                f(v, "viscosity_iterations_per_step"),
+                pc("neighbors"),
+                pc("viscosity"),
+                pc("ppe_assembly_and_solve"),
+                pc("rest"),
+                fmt_load(v),
+            ));
+        }
+    }
+    s.push('\n');
+    if let Some(m) = r["time_per_step_exponent"].as_object() {
+        for (t, e) in m {
+            s.push_str(&format!(
+                "- time per step ∝ N^{} ({} thread(s), log-log least squares over the sizes above)\n",
+                e.as_f64().map(|x| format!("{x:.3}")).unwrap_or("?".into()),
+                t
+            ));
+        }
+    }
+    s.push_str(&format!(
+        "- speed-up of {} threads over 1 at N = {}: {}\n",
+        r["speedup_threads"],
+        r["largest_particles"],
+        r["speedup_at_largest"]
+            .as_f64()
+            .map(|x| format!("{x:.2}"))
+            .unwrap_or("?".into())
+    ));
+    s.push_str(&format!(
+        "- memory: {} bytes per particle (VmRSS growth over building and warming up the largest case / particles)\n\n",
+        r["memory_bytes_per_particle"]
+            .as_f64()
+            .map(|x| format!("{x:.0}"))
+            .unwrap_or("?".into())
+    ));
+    if let Some(rt) = r["realtime"].as_array() {
+        if !rt.is_empty() {
+            s.push_str("### Real-time factor\n\n");
+            s.push_str("| scene | threads | simulated (s) | stopped by rule | wall (s) | CPU (s) | build (s) | real-time factor | steps | particles (max) | load 1 min |\n");
+            s.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
+            for v in rt {
+                s.push_str(&format!(
+                    "| {} | {} | {:.3} | {} | {:.3} | {:.2} | {:.3} | {:.2} | {} | {} | {} |\n",
+                    v["scene"].as_str().unwrap_or("?"),
+                    v["threads"],
+                    f(v, "simulated_s"),
+                    v["stopped_by_rule"],
+                    f(v, "wall_s"),
+                    f(v, "cpu_s"),
+                    f(v, "build_s"),
+                    f(v, "realtime_factor"),
+                    v["steps"],
+                    v["max_particles"],
+                    fmt_load(v),
+                ));
+            }
+            s.push('\n');
+        }
+    }
+    s
+}
+
+/// The `bench` command.
+pub fn bench(a: &BenchArgs) -> Result<(), String> {
+    let c = BenchConfig::from_args(a);
+    let r = bench_report(&c)?;
+    let md = markdown(&r);
+    if let Some(p) = &a.json {
+        let text = serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?;
+        std::fs::write(p, text).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    }
+    if let Some(p) = &a.markdown {
+        std::fs::write(p, &md).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    }
+    if !a.quiet {
+        print!("{md}");
+    }
+    Ok(())
+}

@@ -1,0 +1,69 @@
+//! The `bench` code path in a tiny `--quick` form: the JSON has its keys and
+//! positive numbers.
+#![cfg(feature = "cli")]
+
+use concrete_mps::cli::bench::{bench_report, loglog_slope, BenchConfig};
+
+#[test]
+fn quick_bench_report_has_keys_and_positive_numbers() {
+    let c = BenchConfig {
+        sizes: vec![300, 600],
+        threads: vec![1, 2],
+        warmup: 2,
+        steps: 3,
+        realtime: vec![("channel-pour".into(), 0.02)],
+        progress: false,
+    };
+    let r = bench_report(&c).expect("bench runs");
+    let cases = r["scaling"].as_array().expect("scaling array");
+    assert_eq!(cases.len(), 4);
+    for v in cases {
+        for k in [
+            "particles",
+            "fluid_particles",
+            "wall_particles",
+            "time_per_step_s",
+            "particle_steps_per_s",
+            "ppe_iterations_per_step",
+            "wall_s",
+        ] {
+            let x = v[k]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{k} missing in {v}"));
+            assert!(x > 0.0, "{k} = {x}");
+        }
+        let share: f64 = ["neighbors", "viscosity", "ppe_assembly_and_solve", "rest"]
+            .iter()
+            .map(|k| v["phase_share"][k].as_f64().expect("phase share"))
+            .sum();
+        assert!((share - 1.0).abs() < 1e-9, "phase shares sum to {share}");
+    }
+    let psps = r["particle_steps_per_s"].as_object().expect("map");
+    assert_eq!(psps.len(), 2);
+    for (_, m) in psps {
+        for t in ["1", "2"] {
+            assert!(m[t].as_f64().expect("per thread") > 0.0);
+        }
+    }
+    assert!(r["time_per_step_exponent"]["1"].as_f64().is_some());
+    assert!(r["speedup_at_largest"].as_f64().expect("speed-up") > 0.0);
+    let rt = r["realtime"].as_array().expect("realtime");
+    assert_eq!(rt.len(), 2);
+    for v in rt {
+        assert!(v["realtime_factor"].as_f64().expect("rtf") > 0.0);
+        assert!(v["simulated_s"].as_f64().expect("sim") > 0.0);
+    }
+    assert!(r["memory_bytes_per_particle"].is_number() || r["memory_bytes_per_particle"].is_null());
+    let md = concrete_mps::cli::bench::markdown(&r);
+    assert!(md.contains("particle-steps/s"));
+}
+
+#[test]
+fn loglog_slope_of_a_power_law() {
+    let xy: Vec<(f64, f64)> = [1e3, 1e4, 1e5]
+        .iter()
+        .map(|&x: &f64| (x, 2.0 * x.powf(1.2)))
+        .collect();
+    let s = loglog_slope(&xy).expect("slope");
+    assert!((s - 1.2).abs() < 1e-12);
+}
