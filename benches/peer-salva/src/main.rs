@@ -113,6 +113,9 @@ fn run_ours(spacing: f64) -> Result<Outcome, String> {
 /// Front of the main body: the largest x of a fluid particle with at least 3
 /// others within 1.5 l (isolated splashes excluded), plus half a spacing.
 fn salva_front(pos: &[Vector2<f32>], l: f64) -> f64 {
+    if pos.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
+        return f64::NAN;
+    }
     let r2 = (1.5 * l) as f32 * (1.5 * l) as f32;
     let mut idx: Vec<usize> = (0..pos.len()).collect();
     idx.sort_by(|&a, &b| pos[b].x.total_cmp(&pos[a].x));
@@ -173,7 +176,10 @@ fn run_salva(spacing: f64) -> Outcome {
     let nb = b.len();
     let _ = world.add_boundary(Boundary::new(b, InteractionGroups::default()));
     let gravity = Vector2::new(0.0f32, -G as f32);
-    let frame = 1e-3f32; // each call takes up to 10 CFL sub-steps
+    // salva's adaptive CFL sub-stepping is not active in 0.11 (one sub-step per
+    // call was observed), so the frame is the step: 1 ms at the default spacing,
+    // scaled with the spacing (same Courant number; 1 ms at l = 0.002 blows up).
+    let frame = (1e-3 * spacing / 0.0073).min(1e-3) as f32;
     let ts = t_scale();
     let mut series = vec![(0.0, A / A)];
     let mut t = 0.0f64;
@@ -249,7 +255,7 @@ fn main() -> Result<(), String> {
         let salva = run_salva(l);
         let lc = loadavg();
         let o = describe(&ours, (la, lb), "steps");
-        let s = describe(&salva, (lb, lc), "frames_of_1ms");
+        let s = describe(&salva, (lb, lc), "frames");
         for (name, v, oc) in [("concrete-mps", &o, &ours), ("salva2d DFSPH", &s, &salva)] {
             println!(
                 "| {} | {} | {} | {} | {:.3} | {:.3} | {:.1} % | {:.2} → {:.2} |",
@@ -274,7 +280,7 @@ fn main() -> Result<(), String> {
     let report = json!({
         "case": "Martin & Moyce dam break, a = 0.146 m, column a x 2a, tank 0.584 m, 0.3 s",
         "concrete_mps_threads": threads,
-        "salva2d": "0.11, DFSPH (default kernels), smoothing factor 2, ArtificialViscosity(0.5, 0), 3 layers of boundary particles, step(1 ms) with its CFL sub-steps, single-threaded (no `parallel` feature), f32",
+        "salva2d": "0.11, DFSPH (default kernels), smoothing factor 2, ArtificialViscosity(0.5, 0), 3 layers of boundary particles, one step per call (its CFL sub-stepping is disabled in 0.11: TimestepManager::compute_substep returns the whole step) of 1 ms x spacing / 0.0073 m, single-threaded (no `parallel` feature), f32",
         "front_salva": "max x of fluid particles with >= 3 others within 1.5 l, + l/2",
         "front_ours": "observables().flow_distance_m",
         "runs": out,
