@@ -1,7 +1,7 @@
 //! The `concrete-mps` command line.
 
 use clap::Parser;
-use concrete_mps::cli::{run, sweep, validate, Cli, Command};
+use concrete_mps::cli::{bench, run, sweep, validate, Cli, Command};
 use concrete_mps::scene::{builtin_text, BUILTINS};
 use concrete_mps::Scene;
 
@@ -15,6 +15,7 @@ fn main() {
         }),
         Command::Sweep(args) => sweep::sweep(&args),
         Command::Validate(args) => validate::validate(&args).map(|_| ()),
+        Command::Bench(args) => bench::bench(&args),
         Command::Scenes { name } => match name {
             Some(n) => match builtin_text(&n) {
                 Some(t) => {

@@ -1,5 +1,6 @@
-//! The `concrete-mps` command line: run, sweep, scenes.
+//! The `concrete-mps` command line: run, sweep, validate, bench, scenes.
 
+pub mod bench;
 pub mod output;
 pub mod plots;
 pub mod run;
@@ -50,6 +51,8 @@ pub enum Command {
     Sweep(sweep::SweepArgs),
     /// Run the known-answer cases at several resolutions: validation.json, VALIDATION.md, work-precision plot.
     Validate(validate::ValidateArgs),
+    /// Time per step, particle-steps per second, phases, memory and real-time factor.
+    Bench(bench::BenchArgs),
     /// List the built-in scenes; with a name, print its TOML.
     Scenes {
         /// Print this scene's TOML text
