@@ -1,5 +1,6 @@
 //! Known answers at the default resolution (physics.md 3; issue 2's checks).
 
+use concrete_mps::validate::dam_break::MARTIN_MOYCE;
 use concrete_mps::{Scene, Simulation};
 use rayon::prelude::*;
 
@@ -98,24 +99,6 @@ fn hydrostatic_pressure_profile() {
         "kinetic energy grew: {ke_at_2s} -> {ke_max_late}"
     );
 }
-
-/// Martin & Moyce's front table, (T, Z).
-const MARTIN_MOYCE: [(f64, f64); 14] = [
-    (0.0, 1.0),
-    (0.41, 1.11),
-    (0.84, 1.23),
-    (1.19, 1.44),
-    (1.43, 1.67),
-    (1.63, 1.89),
-    (1.82, 2.11),
-    (1.97, 2.33),
-    (2.20, 2.56),
-    (2.32, 2.78),
-    (2.50, 3.00),
-    (2.64, 3.22),
-    (2.82, 3.44),
-    (2.96, 3.67),
-];
 
 #[test]
 fn dam_break_front_against_martin_moyce() {
