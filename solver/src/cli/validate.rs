@@ -2,11 +2,11 @@
 //! written as `validation.json`, `VALIDATION.md` and a work-precision plot.
 
 use std::path::{Path, PathBuf};
-use std::sync::Once;
 
 use clap::Args;
 use plotters::prelude::*;
 
+use super::plots::{fonts, COLORS};
 use crate::validate::{self, report, Row};
 
 #[derive(Args, Debug, Clone, Default)]
@@ -180,28 +180,6 @@ pub fn utc_now() -> String {
         (rem % 3600) / 60
     )
 }
-
-fn fonts() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-    });
-}
-
-const COLORS: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-];
 
 /// Error against wall time, log-log, one line per case and method option.
 pub fn work_precision(path: &Path, rows: &[Row], quick: bool) -> Result<(), String> {
