@@ -75,6 +75,8 @@ pub struct Solver<const D: usize> {
     x_star: Vec<SVector<f64, D>>,
     u_star: Vec<SVector<f64, D>>,
     grad: Vec<SVector<f64, D>>,
+    backup_pos: Vec<SVector<f64, D>>,
+    backup_vel: Vec<SVector<f64, D>>,
     n_star: Vec<f64>,
     surface: Vec<bool>,
     gdot_raw: Vec<f64>,
@@ -154,6 +156,8 @@ impl<const D: usize> Solver<D> {
             x_star: Vec::new(),
             u_star: Vec::new(),
             grad: Vec::new(),
+            backup_pos: Vec::new(),
+            backup_vel: Vec::new(),
             n_star: Vec::new(),
             surface: Vec::new(),
             gdot_raw: Vec::new(),
@@ -440,8 +444,11 @@ impl<const D: usize> Solver<D> {
             self.spec.pressure_gradient == crate::scene::GradientForm::Corrected,
             &mut self.grad,
         );
-        let backup_pos: Vec<SVector<f64, D>> = self.p.pos[fs..].to_vec();
-        let backup_vel: Vec<SVector<f64, D>> = self.p.vel[fs..].to_vec();
+        // Kept to undo a step that goes non-finite; buffers reused across steps.
+        self.backup_pos.clear();
+        self.backup_pos.extend_from_slice(&self.p.pos[fs..]);
+        self.backup_vel.clear();
+        self.backup_vel.extend_from_slice(&self.p.vel[fs..]);
         for f in 0..nf {
             let du = -self.grad[f] * (dt / rho);
             self.p.vel[fs + f] = self.u_star[f] + du;
@@ -459,8 +466,8 @@ impl<const D: usize> Solver<D> {
                 .all(|v| v.is_finite())
         });
         if bad {
-            self.p.pos[fs..].copy_from_slice(&backup_pos);
-            self.p.vel[fs..].copy_from_slice(&backup_vel);
+            self.p.pos[fs..].copy_from_slice(&self.backup_pos);
+            self.p.vel[fs..].copy_from_slice(&self.backup_vel);
             return Err(SimError::Diverged {
                 time: self.time,
                 reason: "a particle position or velocity became non-finite".into(),
