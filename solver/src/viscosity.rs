@@ -4,10 +4,19 @@
 //! (Koshizuka & Oka 1996, eq. 4, without the minimum), `gdot = sqrt(2 D:D)`
 //! (physics.md 2). The viscous term `div(eta grad u)` uses the MPS Laplacian
 //! with the harmonic mean `eta_ij = 2 eta_i eta_j / (eta_i + eta_j)`, treated
-//! implicitly: `u* - dt/rho L_eta(u*) = u + dt g`, a symmetric positive definite
+//! implicitly: `v - dt/rho L_eta(v) = u`, a symmetric positive definite
 //! system (one per component) solved by conjugate gradients, so the stiff plug
 //! viscosity eta_0 = eta (1 + 1/beta) of the seed's bi-viscosity law needs no
 //! time-step cut. Wall and dummy particles are fixed (no-slip, u = 0).
+//!
+//! Gravity is added after the solve, `u* = v + dt g`, not inside its right-hand
+//! side. Under a hydrostatic balance the pressure carries the weight; putting
+//! `dt g` through the implicit viscous operator damps it next to no-slip walls,
+//! and that damped kick has a rotational part the pressure projection cannot
+//! remove. In a concrete layer at rest (examples/scenes/hard/rest-layer.toml)
+//! it drove a steady circulation of 1.4 mm/s rms (rising along the side walls)
+//! that scaled with dt; with the kick outside the solve the layer rests at
+//! 0.1 mm/s rms.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -80,7 +89,8 @@ pub fn smooth<const D: usize>(
     });
 }
 
-/// Implicit viscous prediction. `u_star[f]` (fluid-indexed) receives u*.
+/// Implicit viscous prediction, then the explicit gravity kick. `u_star[f]`
+/// (fluid-indexed) receives u*.
 #[allow(clippy::too_many_arguments)]
 pub fn implicit_predict<const D: usize>(
     k: &Kernel,
@@ -129,15 +139,16 @@ pub fn implicit_predict<const D: usize>(
     let mut b = vec![0.0; nf];
     let mut x = vec![0.0; nf];
     for comp in 0..D {
-        par::fill(&mut b, |f| p.vel[fs + f][comp] + dt * gravity[comp]);
-        // warm start from the explicit prediction
+        par::fill(&mut b, |f| p.vel[fs + f][comp]);
+        // warm start from the old velocity
         x.copy_from_slice(&b);
         let s = cg.solve(&mat, &b, &mut x, tol, 2000);
         stats.iterations += s.iterations;
         stats.relative_residual = stats.relative_residual.max(s.relative_residual);
         stats.converged &= s.converged;
+        let kick = dt * gravity[comp];
         for f in 0..nf {
-            u_star[f][comp] = x[f];
+            u_star[f][comp] = x[f] + kick;
         }
     }
     stats
