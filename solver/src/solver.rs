@@ -237,7 +237,27 @@ impl<const D: usize> Solver<D> {
         } else {
             self.time_ctl.max_dt
         };
-        dt.min(self.time_ctl.max_dt)
+        dt.min(self.time_ctl.max_dt).min(self.gravity_wave_dt())
+    }
+
+    /// Step limit `C_w l0 / sqrt(g H)` of the gravity-wave Courant number, with H the
+    /// extent of the fluid along gravity (plus one spacing). Found by measurement:
+    /// water at rest in a 0.48 m tank ran at dt = 2e-3 s with l0 = 12 mm
+    /// (C_w = 0.37) and with a 0.12 m depth at 8 mm (0.27), but blew up within
+    /// 0.5 s with 0.48 m at 8 mm and dt = 1.5e-3 s (0.41); 1e-3 s (0.27) held.
+    fn gravity_wave_dt(&self) -> f64 {
+        let cw = self.time_ctl.wave_courant;
+        let g = self.gravity.norm();
+        let nf = self.p.n_fluid();
+        if cw <= 0.0 || g <= 0.0 || nf == 0 {
+            return f64::INFINITY;
+        }
+        let fs = self.p.fluid_start();
+        let down = self.gravity / g;
+        let top = par::max(nf, |f| -self.p.pos[fs + f].dot(&down));
+        let bottom = par::max(nf, |f| self.p.pos[fs + f].dot(&down));
+        let depth = (top + bottom).max(0.0) + self.kernel.l0;
+        cw * self.kernel.l0 / (g * depth).sqrt()
     }
 
     /// Advance to time t (the last step shortened to land on it).
@@ -248,12 +268,12 @@ impl<const D: usize> Solver<D> {
         while self.time < t - eps {
             let remaining = t - self.time;
             let natural = self.natural_dt();
-            // Avoid a sliver: split the last two steps evenly.
-            let limit = if remaining > natural && remaining < 1.5 * natural {
-                0.5 * remaining
-            } else {
-                remaining
-            };
+            // Spread what is left evenly over the steps still needed: a step much
+            // shorter than its neighbours shifts the PPE's balance against gravity
+            // (the predicted positions fall by dt^2 g) and kicks a resting body by
+            // mm/s, so no sliver is left for the last step.
+            let steps_left = (remaining / natural * (1.0 - 1e-9)).ceil().max(1.0);
+            let limit = remaining / steps_left;
             self.step(limit)?;
             n += 1;
         }
@@ -339,6 +359,7 @@ impl<const D: usize> Solver<D> {
             &self.p,
             &self.nbr,
             &self.p.vel[fs..],
+            self.spec.velocity_gradient == crate::scene::GradientForm::Corrected,
             &mut self.gdot_raw,
         );
         let mut smooth = std::mem::take(&mut self.gdot_smooth);

@@ -28,11 +28,20 @@ use crate::particles::Particles;
 
 /// Equivalent shear rate of every fluid particle (indexed from 0 = first fluid)
 /// for the fluid velocity field `vel` (fluid-indexed; walls are at rest).
+///
+/// `corrected`: the velocity gradient is multiplied by the inverse of the
+/// first-order corrective matrix `C_i = sum x_ij x_ij^T w / r^2` (Khayyer &
+/// Gotoh 2011, JCP 230; Randles & Libersky 1996), exact for linear velocity
+/// fields where the neighbourhood is cut by the free surface. The plain sum
+/// there sees only the slower particles below a surface particle and reports
+/// the shear of the layer beneath: on an inclined film it flagged the whole
+/// plug as yielded. Falls back to the plain sum where `C_i` is near-singular.
 pub fn shear_rates<const D: usize>(
     k: &Kernel,
     p: &Particles<D>,
     nbr: &NeighborList,
     vel: &[SVector<f64, D>],
+    corrected: bool,
     out: &mut Vec<f64>,
 ) {
     let fs = p.fluid_start();
@@ -44,6 +53,7 @@ pub fn shear_rates<const D: usize>(
         let xi = p.pos[i];
         let ui = vel[f];
         let mut g = SMatrix::<f64, D, D>::zeros();
+        let mut c = SMatrix::<f64, D, D>::zeros();
         for &j in nbr.of(i) {
             let j = j as usize;
             let d = p.pos[j] - xi;
@@ -54,8 +64,20 @@ pub fn shear_rates<const D: usize>(
             }
             let du = if j >= fs { vel[j - fs] - ui } else { -ui };
             g += du * d.transpose() * (w / r2);
+            if corrected {
+                c += d * d.transpose() * (w / r2);
+            }
         }
         g *= coef;
+        if corrected {
+            let c = c * coef;
+            let scale = c.trace() / D as f64;
+            if let Some(inv) = c.try_inverse() {
+                if inv.norm() * scale < 10.0 {
+                    g *= inv;
+                }
+            }
+        }
         let dmat = (g + g.transpose()) * 0.5;
         (2.0 * dmat.norm_squared()).sqrt()
     });

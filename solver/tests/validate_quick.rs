@@ -22,12 +22,6 @@ fn validate_quick_passes_and_writes_the_report() {
         println!("{}", concrete_mps::validate::report::row_line(r));
     }
     for r in &rows {
-        if r.case == "bingham-poiseuille" {
-            // Not faked: the solver has no periodic boundaries.
-            assert_eq!(r.passed, None);
-            assert!(r.note.contains("periodic"));
-            continue;
-        }
         assert!(
             r.particles > 0 && r.steps > 0 && r.wall_time_s > 0.0,
             "{r:?}"
@@ -43,6 +37,7 @@ fn validate_quick_passes_and_writes_the_report() {
     for case in [
         "hydrostatic",
         "dam-break",
+        "bingham-poiseuille",
         "slump-arrest",
         "lflow-convergence",
     ] {

@@ -183,6 +183,11 @@ pub struct TimeControl {
     /// Cap of the adaptive step (s).
     #[serde(default = "default_max_dt")]
     pub max_dt: f64,
+    /// Gravity-wave Courant number `dt sqrt(g H) / l0` of the adaptive step, H the
+    /// fluid's extent along gravity; 0 switches the limit off. Without it a deep
+    /// column of water at rest (0.48 m, l0 = 8 mm) blew up at dt = 1.5e-3 s.
+    #[serde(default = "default_wave_courant")]
+    pub wave_courant: f64,
     /// End the run by the seed's stop rule (>= `stop_fraction` of the concrete unyielded).
     #[serde(default)]
     pub stop_rule: bool,
@@ -198,6 +203,9 @@ fn default_courant() -> f64 {
 }
 fn default_max_dt() -> f64 {
     2e-3
+}
+fn default_wave_courant() -> f64 {
+    0.25
 }
 fn default_stop_fraction() -> f64 {
     0.9
@@ -275,6 +283,11 @@ pub struct SolverSpec {
     /// `standard` (Koshizuka & Oka's plain sum).
     #[serde(default)]
     pub pressure_gradient: GradientForm,
+    /// Velocity gradient of the strain rate (the yield test): `corrected` (default)
+    /// or `standard`. The plain sum is biased where the neighbourhood is cut (free
+    /// surface, walls), which made the plug of a film look yielded.
+    #[serde(default)]
+    pub velocity_gradient: GradientForm,
     /// Relaxation of the density term of the PPE source.
     #[serde(default = "default_gamma")]
     pub gamma: f64,
@@ -345,6 +358,7 @@ impl Default for SolverSpec {
             re_laplacian: default_re_l(),
             ppe_source: PpeSource::default(),
             pressure_gradient: GradientForm::default(),
+            velocity_gradient: GradientForm::default(),
             gamma: default_gamma(),
             compressibility: default_alpha(),
             surface_threshold: None,

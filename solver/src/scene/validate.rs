@@ -256,6 +256,7 @@ pub(super) fn validate(s: &Scene) -> R {
     }
     in_range("time.courant", t.courant, 1e-6, 1.0)?;
     positive("time.max_dt", t.max_dt)?;
+    in_range("time.wave_courant", t.wave_courant, 0.0, 1.0)?;
     in_range("time.stop_fraction", t.stop_fraction, 1e-6, 1.0)?;
     non_negative("time.stop_min_time", t.stop_min_time)?;
 

@@ -12,6 +12,7 @@
 pub mod dam_break;
 pub mod hydrostatic;
 pub mod lflow;
+pub mod poiseuille;
 pub mod report;
 pub mod slump;
 
@@ -154,7 +155,7 @@ pub fn run(opts: &Options) -> Result<Vec<Row>, String> {
         dam_break::run(opts.quick, &mut emit)?;
     }
     if selected("bingham-poiseuille") {
-        emit(poiseuille_not_available());
+        poiseuille::run(opts.quick, &mut emit)?;
     }
     if selected("slump-arrest") {
         slump::run(opts.quick, &mut emit)?;
@@ -163,28 +164,6 @@ pub fn run(opts: &Options) -> Result<Vec<Row>, String> {
         lflow::run(opts.quick, opts.lflow_3mm, &mut emit)?;
     }
     Ok(rows)
-}
-
-/// Bingham plane Poiseuille flow needs a periodic channel, which the solver does
-/// not have; a walled channel of finite length is not the analytic problem.
-fn poiseuille_not_available() -> Row {
-    Row {
-        case: "bingham-poiseuille".into(),
-        spacing_m: 0.0,
-        particles: 0,
-        wall_particles: 0,
-        steps: 0,
-        wall_time_s: 0.0,
-        error: None,
-        threshold: Some(0.03),
-        passed: None,
-        ppe_iterations_mean: None,
-        end_time_s: 0.0,
-        beta: None,
-        model: Some("bingham".into()),
-        extra: BTreeMap::new(),
-        note: "not available: needs periodic boundaries (the solver has none)".into(),
-    }
 }
 
 /// Cost of a run, accumulated step by step.
@@ -262,12 +241,5 @@ mod tests {
         let p = observed_order(&[(0.04, 0.16), (0.02, 0.04), (0.01, 0.01)]).unwrap();
         assert!((p - 2.0).abs() < 1e-12);
         assert!(observed_order(&[(0.02, 0.1)]).is_none());
-    }
-
-    #[test]
-    fn poiseuille_row_is_not_faked() {
-        let r = poiseuille_not_available();
-        assert_eq!(r.passed, None);
-        assert!(r.note.contains("periodic"));
     }
 }

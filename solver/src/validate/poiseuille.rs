@@ -1,0 +1,309 @@
+//! Bingham plane Poiseuille flow (physics.md 3.3) without periodic boundaries:
+//! a long, thin layer of concrete on a no-slip floor under gravity tilted by an
+//! angle theta (an inclined film). By symmetry the plane Poiseuille flow in a
+//! slit |y| <= H driven by a body force G is the film 0 <= y <= H with a
+//! stress-free surface on the centre line, so away from the layer's two ends
+//! the flow is the analytic Bingham profile (Bird, Dai & Yarusso 1983, Rev.
+//! Chem. Eng. 1) with G = rho g sin(theta) and s the distance from the surface:
+//!
+//! `u(s) = G/(2 eta) ((H - y0)^2 - (s - y0)^2)` for `y0 <= s <= H`, the plug
+//! `u = G (H - y0)^2 / (2 eta)` for `s < y0`, plug thickness `y0 = tau_y / G`.
+//!
+//! Why not the periodic channel the issue names: the solver has no periodic
+//! boundaries, and a column falling down a vertical slit (tried first) tore
+//! apart, because MPS pressure cannot pull (negative pressures are clipped) and a
+//! falling column carries no pressure; the film carries its hydrostatic
+//! pressure rho g cos(theta) (H - y) and stays whole. The MPS free surface only
+//! approximates the zero-stress condition: that is part of what is measured.
+//!
+//! Measured on the middle third of the layer at the end: per row of particles
+//! (bins of one spacing above the floor) the mean speed along the slope.
+//! Error: relative L2 error of that profile against `u(s)`. Plug: the thickness
+//! of the rows whose particles are mostly unyielded (the seed's flag), against
+//! `y0`, in spacings.
+//!
+//! Below the yield threshold (`G H <= tau_y`) an ideal Bingham layer stays at
+//! rest; the bi-viscous one creeps at most at `G H^2 / (2 eta_0)` (plug
+//! viscosity `eta_0 = eta (1 + 1/beta)`). That case reports the peak speed of the
+//! middle of the layer against that creep bound and against the Newtonian speed
+//! `G H^2 / (2 eta)` it would have without a yield stress.
+
+use super::{Meter, Row};
+use crate::{Scene, Simulation};
+
+/// Half-width of the slit = thickness of the film (m).
+pub const HALF_WIDTH: f64 = 0.05;
+/// Length of the layer at t = 0 (m).
+pub const LAYER_LENGTH: f64 = 1.0;
+/// sin(theta) of the slope.
+pub const SLOPE: f64 = 0.1;
+/// Plastic viscosity (Pa s) and density (kg/m3) of the concrete.
+pub const VISCOSITY: f64 = 50.0;
+pub const DENSITY: f64 = 2300.0;
+pub const GRAVITY: f64 = 9.81;
+/// Plug half-width of the flowing cases, as a fraction of H.
+pub const PLUG_FRACTION: f64 = 0.3;
+/// Yield stress of the resting case, in units of the wall stress G H.
+pub const REST_YIELD_RATIO: f64 = 1.25;
+/// Simulated time of every run (s): the spin-up time 4 H^2 / (pi^2 nu) is 0.05 s.
+pub const END_TIME: f64 = 0.5;
+
+/// Spacings of the flowing case, coarse to fine.
+pub const FULL: &[f64] = &[0.01, 0.005, 0.0025];
+pub const QUICK: &[f64] = &[0.01];
+/// Issue threshold on the profile (finest spacing) and on the plug half-width.
+pub const THRESHOLD: f64 = 0.03;
+pub const PLUG_THRESHOLD_L0: f64 = 1.0;
+/// Quick bound at l0 = 10 mm (a regression bound set from the measurement).
+pub const QUICK_THRESHOLD: f64 = 0.10;
+
+/// Driving body force along the slope (Pa/m).
+pub fn body_force() -> f64 {
+    DENSITY * GRAVITY * SLOPE
+}
+
+/// Analytic Bingham plane Poiseuille speed at distance `s` from the centre line.
+pub fn bingham_speed(s: f64, h: f64, g: f64, eta: f64, tau: f64) -> f64 {
+    let y0 = (tau / g).min(h);
+    let s = s.abs().min(h);
+    if s <= y0 {
+        g * (h - y0).powi(2) / (2.0 * eta)
+    } else {
+        g / (2.0 * eta) * ((h - y0).powi(2) - (s - y0).powi(2))
+    }
+}
+
+/// The film scene at spacing `l0` with yield stress `tau` and bi-viscosity `beta`.
+pub fn scene(l0: f64, tau: f64, beta: f64) -> Result<Scene, String> {
+    let cos = (1.0 - SLOPE * SLOPE).sqrt();
+    let text = format!(
+        r#"
+name = "bingham-poiseuille"
+description = "Concrete film on a no-slip floor under tilted gravity"
+dimension = 2
+particle_spacing = {l0}
+out_of_plane_width = 1.0
+gravity = [{gx}, {gy}]
+[material]
+model = "bingham"
+density = {DENSITY}
+yield_stress = {tau}
+plastic_viscosity = {VISCOSITY}
+beta = {beta}
+# floor, and two end walls well clear of the layer (they bound the scene)
+[[walls]]
+shape = "box"
+min = [-0.15, -0.1]
+max = [{end}, 0.0]
+[[walls]]
+shape = "box"
+min = [-0.15, -0.1]
+max = [-0.1, 0.1]
+[[walls]]
+shape = "box"
+min = [{end}, -0.1]
+max = [{end2}, 0.1]
+[[fluid]]
+min = [0.0, 0.0]
+max = [{LAYER_LENGTH}, {HALF_WIDTH}]
+[time]
+end_time = {END_TIME}
+"#,
+        gx = GRAVITY * SLOPE,
+        gy = -GRAVITY * cos,
+        end = LAYER_LENGTH + 0.2,
+        end2 = LAYER_LENGTH + 0.25,
+    );
+    Scene::from_toml_str(&text).map_err(|e| e.to_string())
+}
+
+/// Per-row mean speed along the slope and unyielded share over the middle
+/// third of the layer; `centres` are the distances of the rows from the surface.
+struct Profile {
+    centres: Vec<f64>,
+    speed: Vec<f64>,
+    unyielded: Vec<f64>,
+}
+
+fn middle_profile(sim: &Simulation, l0: f64) -> Profile {
+    let ps = sim.fluid_particles();
+    let (x1, x2) = (LAYER_LENGTH / 3.0, 2.0 * LAYER_LENGTH / 3.0);
+    let bins = ((HALF_WIDTH / l0).round() as usize).max(1);
+    let mut sum = vec![0.0; bins];
+    let mut rigid = vec![0.0; bins];
+    let mut count = vec![0.0; bins];
+    for p in ps
+        .iter()
+        .filter(|p| p.position[0] >= x1 && p.position[0] <= x2)
+    {
+        let k = (p.position[1] / l0).floor();
+        if k < 0.0 || k >= bins as f64 {
+            continue;
+        }
+        let k = k as usize;
+        sum[k] += p.velocity[0];
+        rigid[k] += if p.unyielded { 1.0 } else { 0.0 };
+        count[k] += 1.0;
+    }
+    let mean = |v: &[f64]| -> Vec<f64> {
+        v.iter()
+            .zip(&count)
+            .map(|(s, c)| if *c > 0.0 { s / c } else { f64::NAN })
+            .collect()
+    };
+    Profile {
+        centres: (0..bins)
+            .map(|k| HALF_WIDTH - (k as f64 + 0.5) * l0)
+            .collect(),
+        speed: mean(&sum),
+        unyielded: mean(&rigid),
+    }
+}
+
+pub fn run(quick: bool, emit: &mut dyn FnMut(Row)) -> Result<(), String> {
+    let list = if quick { QUICK } else { FULL };
+    let finest = list.iter().copied().fold(f64::INFINITY, f64::min);
+    for &l0 in list {
+        let mut row = flowing(l0, 0.02)?;
+        let e = row.error.unwrap_or(f64::NAN);
+        let plug_ok = row.get("plug_thickness_error_l0").unwrap_or(f64::NAN) < PLUG_THRESHOLD_L0;
+        if quick {
+            row.judge(e, QUICK_THRESHOLD);
+            row.note = "quick bound at the coarse resolution".into();
+        } else if l0 == finest {
+            row.judge(e, THRESHOLD);
+            row.passed = row.passed.map(|p| p && plug_ok);
+            row.note = "issue threshold (profile < 3 %, plug within 1 l0), finest spacing".into();
+        } else {
+            row.threshold = Some(THRESHOLD);
+            row.note = "threshold binds at the finest spacing only".into();
+        }
+        emit(row);
+    }
+    emit(resting(list[0], 0.02)?);
+    Ok(())
+}
+
+/// The flowing case (plug thickness 0.3 H) at spacing `l0`.
+pub fn flowing(l0: f64, beta: f64) -> Result<Row, String> {
+    flowing_with(l0, beta, PLUG_FRACTION)
+}
+
+/// A flowing case with plug thickness `plug_fraction` H (0 = Newtonian).
+pub fn flowing_with(l0: f64, beta: f64, plug_fraction: f64) -> Result<Row, String> {
+    let g = body_force();
+    let tau = plug_fraction * g * HALF_WIDTH;
+    let sc = scene(l0, tau, beta)?;
+    let mut row = Row::new("bingham-poiseuille", &sc);
+    row.model = Some("bingham".into());
+    row.beta = Some(beta);
+    let mut meter = Meter::start();
+    let mut sim = Simulation::from_scene(&sc).map_err(|e| e.to_string())?;
+    let mut plug_before = None;
+    while sim.time() < END_TIME - 1e-9 {
+        meter.step(&mut sim)?;
+        if plug_before.is_none() && sim.time() >= END_TIME - 0.1 {
+            plug_before = Some(centre_speed(&middle_profile(&sim, l0)));
+        }
+    }
+    meter.finish(&sim, &mut row);
+    let prof = middle_profile(&sim, l0);
+    let (mut num, mut den) = (0.0, 0.0);
+    for (x, u) in prof.centres.iter().zip(&prof.speed) {
+        let exact = bingham_speed(*x, HALF_WIDTH, g, VISCOSITY, tau);
+        if u.is_finite() {
+            num += (u - exact).powi(2);
+            den += exact.powi(2);
+        }
+    }
+    let error = if den > 0.0 {
+        (num / den).sqrt()
+    } else {
+        f64::NAN
+    };
+    let y0 = tau / g;
+    let rigid_rows = prof.unyielded.iter().filter(|f| **f >= 0.5).count();
+    let plug_sim = rigid_rows as f64 * l0;
+    let u_plug = centre_speed(&prof);
+    row.error = Some(error);
+    row.put("yield_stress_pa", tau);
+    row.put("plug_thickness_m", plug_sim);
+    row.put("plug_thickness_theory_m", y0);
+    row.put("plug_thickness_error_l0", (plug_sim - y0).abs() / l0);
+    row.put("plug_speed_m_s", u_plug);
+    row.put(
+        "plug_speed_theory_m_s",
+        bingham_speed(0.0, HALF_WIDTH, g, VISCOSITY, tau),
+    );
+    row.put_opt(
+        "plug_speed_change_last_0_1_s",
+        plug_before.map(|b| (u_plug - b) / u_plug),
+    );
+    Ok(row)
+}
+
+/// Speed of the top row (the plug, next to the stress-free surface).
+fn centre_speed(p: &Profile) -> f64 {
+    p.speed.last().copied().unwrap_or(f64::NAN)
+}
+
+/// The resting case: tau_y = 1.25 G H. Error: peak speed of the middle of the
+/// layer over the run, relative to the Newtonian speed; threshold: the
+/// bi-viscous creep bound in the same units (beta / (1 + beta) = 2 % at 0.02).
+pub fn resting(l0: f64, beta: f64) -> Result<Row, String> {
+    let g = body_force();
+    let tau = REST_YIELD_RATIO * g * HALF_WIDTH;
+    let sc = scene(l0, tau, beta)?;
+    let mut row = Row::new("bingham-poiseuille", &sc);
+    row.model = Some("bingham".into());
+    row.beta = Some(beta);
+    let mut meter = Meter::start();
+    let mut sim = Simulation::from_scene(&sc).map_err(|e| e.to_string())?;
+    let mut peak: f64 = 0.0;
+    while sim.time() < END_TIME - 1e-9 {
+        meter.step(&mut sim)?;
+        if sim.time() >= 0.2 {
+            let p = middle_profile(&sim, l0);
+            peak = peak.max(
+                p.speed
+                    .iter()
+                    .copied()
+                    .filter(|u| u.is_finite())
+                    .fold(0.0, f64::max),
+            );
+        }
+    }
+    meter.finish(&sim, &mut row);
+    let newtonian = g * HALF_WIDTH * HALF_WIDTH / (2.0 * VISCOSITY);
+    let creep = newtonian * beta / (1.0 + beta);
+    row.judge(peak / newtonian, 2.0 * creep / newtonian);
+    row.put("yield_stress_pa", tau);
+    row.put("peak_speed_m_s", peak);
+    row.put("creep_bound_m_s", creep);
+    row.put("newtonian_speed_m_s", newtonian);
+    row.note = "below yield (G H = 0.8 tau_y): peak speed of the middle after 0.2 s / Newtonian speed; passes below twice the bi-viscous creep".into();
+    Ok(row)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn analytic_profile_is_continuous_and_flat_in_the_plug() {
+        let (h, g, eta, tau) = (0.05, 22563.0, 50.0, 300.0);
+        let y0 = tau / g;
+        assert_eq!(
+            bingham_speed(0.0, h, g, eta, tau),
+            bingham_speed(0.9 * y0, h, g, eta, tau)
+        );
+        let a = bingham_speed(y0 - 1e-9, h, g, eta, tau);
+        let b = bingham_speed(y0 + 1e-9, h, g, eta, tau);
+        assert!((a - b).abs() < 1e-6);
+        assert_eq!(bingham_speed(h, h, g, eta, tau), 0.0);
+        // Newtonian limit: G H^2 / (2 eta) on the centre line
+        assert!((bingham_speed(0.0, h, g, eta, 0.0) - g * h * h / (2.0 * eta)).abs() < 1e-12);
+        // above the threshold nothing flows
+        assert_eq!(bingham_speed(0.0, h, g, eta, 2.0 * g * h), 0.0);
+    }
+}
