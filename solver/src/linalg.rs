@@ -1,11 +1,28 @@
 //! Sparse symmetric systems: a CSR matrix with its diagonal kept apart, assembled
-//! in parallel chunks, and a Jacobi-preconditioned conjugate-gradient solver with
-//! warm start. Reductions go through `par::sum`, so a solve has the same bits on
-//! any number of threads.
+//! in parallel chunks into reused buffers, and a conjugate-gradient solver
+//! (block IC(0) or Jacobi preconditioned) with warm start. Reductions are summed in
+//! fixed chunks (see `par`), so a solve has the same bits on any number of threads.
+//!
+//! Performance notes (issue 7): every buffer (matrix, factor, CG vectors) lives
+//! across steps and is only cleared, never reallocated once grown; the IC(0)
+//! factorisation uses a dense per-block work row instead of a sorted merge
+//! (same operations in the same order, so the same bits); the CG vector updates
+//! are fused with the reductions that follow them (one pass over memory instead
+//! of two or three, same summation order).
 
 use rayon::prelude::*;
 
 use crate::par;
+
+/// One chunk's rows while a matrix is assembled in parallel.
+#[derive(Debug, Clone, Default)]
+struct ChunkRows {
+    diag: Vec<f64>,
+    len: Vec<u32>,
+    col: Vec<u32>,
+    val: Vec<f64>,
+    entries: Vec<(u32, f64)>,
+}
 
 /// Square sparse matrix: `diag[i] x_i + sum_k val[k] x_col[k]` over row i's entries.
 #[derive(Debug, Clone, Default)]
@@ -14,6 +31,25 @@ pub struct Csr {
     pub row_ptr: Vec<u32>,
     pub col: Vec<u32>,
     pub val: Vec<f64>,
+    /// Assembly scratch, kept so that re-assembling allocates nothing.
+    parts: Vec<ChunkRows>,
+}
+
+/// Appends row `i` (diagonal returned by `row`, entries sorted by column) to `out`.
+#[inline]
+fn push_row<F>(i: usize, row: &F, out: &mut ChunkRows)
+where
+    F: Fn(usize, &mut Vec<(u32, f64)>) -> f64,
+{
+    out.entries.clear();
+    out.diag.push(row(i, &mut out.entries));
+    // sorted columns: the incomplete Cholesky factor needs them
+    out.entries.sort_unstable_by_key(|e| e.0);
+    out.len.push(out.entries.len() as u32);
+    for &(c, v) in &out.entries {
+        out.col.push(c);
+        out.val.push(v);
+    }
 }
 
 impl Csr {
@@ -27,47 +63,57 @@ impl Csr {
     where
         F: Fn(usize, &mut Vec<(u32, f64)>) -> f64 + Sync,
     {
+        let mut m = Csr::default();
+        m.assemble_into(n, row);
+        m
+    }
+
+    /// As [`Csr::assemble`], into this matrix's buffers (no allocation once they
+    /// have grown to the size of the system).
+    pub fn assemble_into<F>(&mut self, n: usize, row: F)
+    where
+        F: Fn(usize, &mut Vec<(u32, f64)>) -> f64 + Sync,
+    {
         let n_chunks = n.div_ceil(par::CHUNK);
-        let build = |ch: usize| {
+        if self.parts.len() < n_chunks.max(1) {
+            self.parts.resize_with(n_chunks.max(1), Default::default);
+        }
+        let build = |ch: usize, part: &mut ChunkRows| {
+            part.diag.clear();
+            part.len.clear();
+            part.col.clear();
+            part.val.clear();
             let lo = ch * par::CHUNK;
             let hi = (lo + par::CHUNK).min(n);
-            let mut diag = Vec::with_capacity(hi - lo);
-            let mut counts = Vec::with_capacity(hi - lo);
-            let mut entries = Vec::with_capacity((hi - lo) * 24);
             for i in lo..hi {
-                let before = entries.len();
-                diag.push(row(i, &mut entries));
-                // sorted columns: the incomplete Cholesky factor needs them
-                entries[before..].sort_unstable_by_key(|e| e.0);
-                counts.push((entries.len() - before) as u32);
+                push_row(i, &row, part);
             }
-            (diag, counts, entries)
         };
-        let parts: Vec<_> = if n < par::SERIAL_BELOW {
-            (0..n_chunks).map(build).collect()
+        if n < par::SERIAL_BELOW {
+            for (ch, part) in self.parts[..n_chunks].iter_mut().enumerate() {
+                build(ch, part);
+            }
         } else {
-            (0..n_chunks).into_par_iter().map(build).collect()
-        };
-        let nnz: usize = parts.iter().map(|p| p.2.len()).sum();
-        let mut m = Csr {
-            diag: Vec::with_capacity(n),
-            row_ptr: Vec::with_capacity(n + 1),
-            col: Vec::with_capacity(nnz),
-            val: Vec::with_capacity(nnz),
-        };
-        m.row_ptr.push(0);
-        for (diag, counts, entries) in parts {
-            m.diag.extend_from_slice(&diag);
-            for c in counts {
-                let last = *m.row_ptr.last().unwrap_or(&0);
-                m.row_ptr.push(last + c);
-            }
-            for (c, v) in entries {
-                m.col.push(c);
-                m.val.push(v);
-            }
+            self.parts[..n_chunks]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(ch, part)| build(ch, part));
         }
-        m
+        self.diag.clear();
+        self.row_ptr.clear();
+        self.col.clear();
+        self.val.clear();
+        self.row_ptr.push(0);
+        let mut last = 0u32;
+        for part in &self.parts[..n_chunks] {
+            self.diag.extend_from_slice(&part.diag);
+            for &c in &part.len {
+                last += c;
+                self.row_ptr.push(last);
+            }
+            self.col.extend_from_slice(&part.col);
+            self.val.extend_from_slice(&part.val);
+        }
     }
 
     #[inline]
@@ -84,6 +130,132 @@ impl Csr {
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         par::fill(y, |i| self.row_dot(i, x));
     }
+
+    /// y = A x, returning `x . y` summed like `dot` (same bits as `mul` then `dot`).
+    fn mul_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
+        chunked_sum(y, |i, yi| {
+            *yi = self.row_dot(i, x);
+            x[i] * *yi
+        })
+    }
+}
+
+/// `f(i, &mut out[i])` for every i, returning the sum of what it returns in the
+/// order of `dot`: one running sum below `par::SERIAL_BELOW`, else per-chunk sums
+/// added in chunk order. Bit-identical for any thread count.
+fn chunked_sum<F>(out: &mut [f64], f: F) -> f64
+where
+    F: Fn(usize, &mut f64) -> f64 + Sync,
+{
+    if out.len() < par::SERIAL_BELOW {
+        let mut s = 0.0;
+        for (i, o) in out.iter_mut().enumerate() {
+            s += f(i, o);
+        }
+        return s;
+    }
+    let mut partial: Vec<f64> = Vec::new();
+    out.par_chunks_mut(par::CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let mut s = 0.0;
+            for (k, o) in chunk.iter_mut().enumerate() {
+                s += f(c * par::CHUNK + k, o);
+            }
+            s
+        })
+        .collect_into_vec(&mut partial);
+    partial.iter().sum()
+}
+
+/// The IC(0) factor of one diagonal block, with local (block-relative) columns.
+#[derive(Debug, Clone, Default)]
+struct IcBlock {
+    /// Strictly lower entries of L per row (columns ascending), CSR.
+    ptr: Vec<u32>,
+    col: Vec<u32>,
+    val: Vec<f64>,
+    diag: Vec<f64>,
+    /// Dense work row (zero between rows).
+    work: Vec<f64>,
+}
+
+impl IcBlock {
+    /// Factor rows `lo..hi` of `a`, couplings outside the block dropped.
+    ///
+    /// `L_ij = (A_ij - sum_{m<j} L_im L_jm) / L_jj` (up-looking IC(0), Saad 2003,
+    /// Iterative Methods for Sparse Linear Systems, sec. 10.3). The sum runs over
+    /// row j's entries with row i's values scattered into a dense work row: the
+    /// terms of columns missing from row i are exact zeros, the others come in
+    /// ascending column order as in a sorted merge, so the result has the same
+    /// bits as the merge at a fraction of its branches.
+    fn factor(&mut self, a: &Csr, lo: usize, hi: usize) {
+        let m = hi - lo;
+        self.ptr.clear();
+        self.ptr.push(0);
+        self.col.clear();
+        self.val.clear();
+        self.diag.clear();
+        self.work.clear();
+        self.work.resize(m, 0.0);
+        for i in lo..hi {
+            let (s, e) = (a.row_ptr[i] as usize, a.row_ptr[i + 1] as usize);
+            let start = self.col.len();
+            let mut sq = 0.0;
+            for k in s..e {
+                let j = a.col[k] as usize;
+                if j < lo {
+                    continue;
+                }
+                if j >= i {
+                    break;
+                }
+                let jl = j - lo;
+                let (js, je) = (self.ptr[jl] as usize, self.ptr[jl + 1] as usize);
+                let mut sum = 0.0;
+                for q in js..je {
+                    sum += self.work[self.col[q] as usize] * self.val[q];
+                }
+                let l = (a.val[k] - sum) / self.diag[jl];
+                self.work[jl] = l;
+                self.col.push(jl as u32);
+                self.val.push(l);
+            }
+            for q in start..self.col.len() {
+                let v = self.val[q];
+                sq += v * v;
+                self.work[self.col[q] as usize] = 0.0;
+            }
+            let d = a.diag[i] - sq;
+            // A is a diagonally dominant M-matrix, so d > 0; guard anyway.
+            self.diag.push(if d > 1e-12 * a.diag[i].abs() {
+                d.sqrt()
+            } else {
+                a.diag[i].abs().sqrt().max(1e-150)
+            });
+            self.ptr.push(self.col.len() as u32);
+        }
+    }
+
+    /// zb = (L L^T)^-1 rb on this block.
+    fn apply(&self, rb: &[f64], zb: &mut [f64]) {
+        for i in 0..zb.len() {
+            let (s, e) = (self.ptr[i] as usize, self.ptr[i + 1] as usize);
+            let mut acc = rb[i];
+            for k in s..e {
+                acc -= self.val[k] * zb[self.col[k] as usize];
+            }
+            zb[i] = acc / self.diag[i];
+        }
+        for i in (0..zb.len()).rev() {
+            let zi = zb[i] / self.diag[i];
+            zb[i] = zi;
+            let (s, e) = (self.ptr[i] as usize, self.ptr[i + 1] as usize);
+            for k in s..e {
+                zb[self.col[k] as usize] -= self.val[k] * zi;
+            }
+        }
+    }
 }
 
 /// Block incomplete Cholesky IC(0) preconditioner: the rows are cut into fixed
@@ -93,111 +265,56 @@ impl Csr {
 /// result does not depend on the thread count.
 #[derive(Debug, Clone, Default)]
 pub struct BlockIc {
-    /// Strictly lower entries of L per row (columns ascending), CSR.
-    row_ptr: Vec<u32>,
-    col: Vec<u32>,
-    val: Vec<f64>,
-    diag: Vec<f64>,
+    blocks: Vec<IcBlock>,
+    n: usize,
 }
-
-type IcBlock = (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>);
 
 impl BlockIc {
     pub fn factor(a: &Csr) -> BlockIc {
-        let n = a.rows();
-        let blocks = n.div_ceil(par::CHUNK);
-        let factor_block = |b: usize| -> IcBlock {
-            let lo = b * par::CHUNK;
-            let hi = (lo + par::CHUNK).min(n);
-            let mut ptr = vec![0u32; hi - lo + 1];
-            let mut col: Vec<u32> = Vec::new();
-            let mut val: Vec<f64> = Vec::new();
-            let mut diag = vec![0.0; hi - lo];
-            for i in lo..hi {
-                let (s, e) = (a.row_ptr[i] as usize, a.row_ptr[i + 1] as usize);
-                let start = col.len();
-                for k in s..e {
-                    let j = a.col[k] as usize;
-                    if j >= lo && j < i {
-                        // L_ij = (A_ij - sum_m L_im L_jm) / L_jj over common columns m < j
-                        let (js, je) = (ptr[j - lo] as usize, ptr[j - lo + 1] as usize);
-                        let mut sum = 0.0;
-                        let (mut p, mut q) = (start, js);
-                        while p < col.len() && q < je {
-                            match col[p].cmp(&col[q]) {
-                                std::cmp::Ordering::Less => p += 1,
-                                std::cmp::Ordering::Greater => q += 1,
-                                std::cmp::Ordering::Equal => {
-                                    sum += val[p] * val[q];
-                                    p += 1;
-                                    q += 1;
-                                }
-                            }
-                        }
-                        col.push(j as u32);
-                        val.push((a.val[k] - sum) / diag[j - lo]);
-                    }
-                }
-                let sq: f64 = val[start..].iter().map(|v| v * v).sum();
-                let d = a.diag[i] - sq;
-                // A is a diagonally dominant M-matrix, so d > 0; guard anyway.
-                diag[i - lo] = if d > 1e-12 * a.diag[i].abs() {
-                    d.sqrt()
-                } else {
-                    a.diag[i].abs().sqrt().max(1e-150)
-                };
-                ptr[i - lo + 1] = col.len() as u32;
-            }
-            (ptr, col, val, diag)
-        };
-        let parts: Vec<IcBlock> = if n < par::SERIAL_BELOW {
-            (0..blocks).map(factor_block).collect()
-        } else {
-            (0..blocks).into_par_iter().map(factor_block).collect()
-        };
-        let mut ic = BlockIc {
-            row_ptr: vec![0],
-            ..Default::default()
-        };
-        for (ptr, col, val, diag) in parts {
-            let base = *ic.row_ptr.last().unwrap_or(&0);
-            ic.row_ptr.extend(ptr[1..].iter().map(|p| p + base));
-            ic.col.extend_from_slice(&col);
-            ic.val.extend_from_slice(&val);
-            ic.diag.extend_from_slice(&diag);
-        }
+        let mut ic = BlockIc::default();
+        ic.refactor(a);
         ic
+    }
+
+    /// Factor `a` into this preconditioner's buffers.
+    pub fn refactor(&mut self, a: &Csr) {
+        let n = a.rows();
+        self.n = n;
+        let nb = n.div_ceil(par::CHUNK);
+        if self.blocks.len() < nb {
+            self.blocks.resize_with(nb, Default::default);
+        }
+        let go = |b: usize, blk: &mut IcBlock| {
+            let lo = b * par::CHUNK;
+            blk.factor(a, lo, (lo + par::CHUNK).min(n));
+        };
+        if n < par::SERIAL_BELOW {
+            for (b, blk) in self.blocks[..nb].iter_mut().enumerate() {
+                go(b, blk);
+            }
+        } else {
+            self.blocks[..nb]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(b, blk)| go(b, blk));
+        }
     }
 
     /// z = (L L^T)^-1 r, block by block.
     pub fn apply(&self, r: &[f64], z: &mut [f64]) {
-        let n = self.diag.len();
+        let n = self.n;
+        let blocks = &self.blocks;
         let solve = |b: usize, zb: &mut [f64]| {
             let lo = b * par::CHUNK;
-            let hi = lo + zb.len();
-            for i in lo..hi {
-                let (s, e) = (self.row_ptr[i] as usize, self.row_ptr[i + 1] as usize);
-                let mut acc = r[i];
-                for k in s..e {
-                    acc -= self.val[k] * zb[self.col[k] as usize - lo];
-                }
-                zb[i - lo] = acc / self.diag[i];
-            }
-            for i in (lo..hi).rev() {
-                let zi = zb[i - lo] / self.diag[i];
-                zb[i - lo] = zi;
-                let (s, e) = (self.row_ptr[i] as usize, self.row_ptr[i + 1] as usize);
-                for k in s..e {
-                    zb[self.col[k] as usize - lo] -= self.val[k] * zi;
-                }
-            }
+            blocks[b].apply(&r[lo..lo + zb.len()], zb);
         };
         if n < par::SERIAL_BELOW {
-            for (b, zb) in z.chunks_mut(par::CHUNK).enumerate() {
+            for (b, zb) in z[..n].chunks_mut(par::CHUNK).enumerate() {
                 solve(b, zb);
             }
         } else {
-            z.par_chunks_mut(par::CHUNK)
+            z[..n]
+                .par_chunks_mut(par::CHUNK)
                 .enumerate()
                 .for_each(|(b, zb)| solve(b, zb));
         }
@@ -224,6 +341,25 @@ pub struct Cg {
     /// Use the block IC(0) preconditioner (else Jacobi).
     pub incomplete_cholesky: bool,
     ic: BlockIc,
+}
+
+/// A linear system's reused storage: matrix, right-hand side, solution and solver.
+/// Assembling and solving one every step allocates nothing once it has grown.
+#[derive(Debug, Clone, Default)]
+pub struct System {
+    pub mat: Csr,
+    pub b: Vec<f64>,
+    pub x: Vec<f64>,
+    pub cg: Cg,
+}
+
+impl System {
+    pub fn with_incomplete_cholesky() -> System {
+        System {
+            cg: Cg::with_incomplete_cholesky(),
+            ..Default::default()
+        }
+    }
 }
 
 /// Dot product in fixed chunks (same bits on any thread count).
@@ -257,16 +393,9 @@ impl Cg {
         }
     }
 
-    /// Solve A x = b for symmetric positive definite A, starting from the given x
-    /// (warm start). Stops at ||r|| <= tol ||b|| or after `max_iter` iterations.
-    pub fn solve(
-        &mut self,
-        a: &Csr,
-        b: &[f64],
-        x: &mut [f64],
-        tol: f64,
-        max_iter: usize,
-    ) -> SolveStats {
+    /// Build the preconditioner of `a` (factor or inverse diagonal), for one or
+    /// more [`Cg::solve_prepared`] calls with the same matrix.
+    pub fn prepare(&mut self, a: &Csr) {
         let n = a.rows();
         for v in [
             &mut self.r,
@@ -277,17 +406,8 @@ impl Cg {
         ] {
             v.resize(n, 0.0);
         }
-        let b_norm = dot(b, b).sqrt();
-        if n == 0 || b_norm == 0.0 {
-            x.iter_mut().for_each(|v| *v = 0.0);
-            return SolveStats {
-                iterations: 0,
-                relative_residual: 0.0,
-                converged: true,
-            };
-        }
         if self.incomplete_cholesky {
-            self.ic = BlockIc::factor(a);
+            self.ic.refactor(a);
         } else {
             par::fill(&mut self.inv_diag, |i| {
                 let d = a.diag[i];
@@ -298,13 +418,51 @@ impl Cg {
                 }
             });
         }
+    }
+
+    /// Solve A x = b for symmetric positive definite A, starting from the given x
+    /// (warm start). Stops at ||r|| <= tol ||b|| or after `max_iter` iterations.
+    pub fn solve(
+        &mut self,
+        a: &Csr,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iter: usize,
+    ) -> SolveStats {
+        self.prepare(a);
+        self.solve_prepared(a, b, x, tol, max_iter)
+    }
+
+    /// As [`Cg::solve`], with the preconditioner that [`Cg::prepare`] built for `a`.
+    pub fn solve_prepared(
+        &mut self,
+        a: &Csr,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iter: usize,
+    ) -> SolveStats {
+        let n = a.rows();
+        let b_norm = dot(b, b).sqrt();
+        if n == 0 || b_norm == 0.0 {
+            x.iter_mut().for_each(|v| *v = 0.0);
+            return SolveStats {
+                iterations: 0,
+                relative_residual: 0.0,
+                converged: true,
+            };
+        }
         // r = b - A x
         a.mul(x, &mut self.q);
-        {
+        let mut res = {
             let q = &self.q;
-            par::fill(&mut self.r, |i| b[i] - q[i]);
-        }
-        let mut res = dot(&self.r, &self.r).sqrt();
+            chunked_sum(&mut self.r, |i, ri| {
+                *ri = b[i] - q[i];
+                *ri * *ri
+            })
+            .sqrt()
+        };
         if res <= tol * b_norm {
             return SolveStats {
                 iterations: 0,
@@ -318,8 +476,7 @@ impl Cg {
         let mut it = 0;
         while it < max_iter {
             it += 1;
-            a.mul(&self.p, &mut self.q);
-            let pq = dot(&self.p, &self.q);
+            let pq = a.mul_dot(&self.p, &mut self.q);
             if pq.is_nan() || pq <= 0.0 {
                 break;
             }
@@ -328,9 +485,12 @@ impl Cg {
                 let p = &self.p;
                 par::update(x, |i, xi| *xi += alpha * p[i]);
                 let q = &self.q;
-                par::update(&mut self.r, |i, ri| *ri -= alpha * q[i]);
+                res = chunked_sum(&mut self.r, |i, ri| {
+                    *ri -= alpha * q[i];
+                    *ri * *ri
+                })
+                .sqrt();
             }
-            res = dot(&self.r, &self.r).sqrt();
             if res <= tol * b_norm {
                 break;
             }
@@ -338,23 +498,8 @@ impl Cg {
             let rz_new = dot(&self.r, &self.z);
             let beta = rz_new / rz;
             rz = rz_new;
-            {
-                let z = &self.z;
-                if n < par::SERIAL_BELOW {
-                    for i in 0..n {
-                        self.p[i] = z[i] + beta * self.p[i];
-                    }
-                } else {
-                    self.p
-                        .par_chunks_mut(par::CHUNK)
-                        .enumerate()
-                        .for_each(|(c, chunk)| {
-                            for (k, pi) in chunk.iter_mut().enumerate() {
-                                *pi = z[c * par::CHUNK + k] + beta * *pi;
-                            }
-                        });
-                }
-            }
+            let z = &self.z;
+            par::update(&mut self.p, |i, pi| *pi = z[i] + beta * *pi);
         }
         SolveStats {
             iterations: it,

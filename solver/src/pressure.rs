@@ -11,7 +11,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use crate::kernel::{weight, Kernel};
-use crate::linalg::{Cg, Csr, SolveStats};
+use crate::linalg::{SolveStats, System};
 use crate::neighbors::NeighborList;
 use crate::par;
 use crate::particles::Particles;
@@ -65,7 +65,7 @@ pub fn solve<const D: usize>(
     n_star: &[f64],
     surface: &mut Vec<bool>,
     prm: &PpeParams,
-    cg: &mut Cg,
+    sys: &mut System,
 ) -> SolveStats {
     let first = p.n_dummy;
     let fs = p.fluid_start();
@@ -93,7 +93,8 @@ pub fn solve<const D: usize>(
             SVector::zeros()
         }
     };
-    let mat = Csr::assemble(rows, |r, entries| {
+    let System { mat, b, x: sol, cg } = sys;
+    mat.assemble_into(rows, |r, entries| {
         if surface[r] {
             return 1.0;
         }
@@ -117,8 +118,8 @@ pub fn solve<const D: usize>(
         }
         diag
     });
-    let mut b = vec![0.0; rows];
-    par::fill(&mut b, |r| {
+    b.resize(rows, 0.0);
+    par::fill(b, |r| {
         if surface[r] {
             return 0.0;
         }
@@ -141,13 +142,14 @@ pub fn solve<const D: usize>(
         }
         rhs
     });
-    let mut sol: Vec<f64> = p.pressure[first..].to_vec();
+    sol.clear();
+    sol.extend_from_slice(&p.pressure[first..]);
     for (r, s) in sol.iter_mut().enumerate() {
         if surface[r] {
             *s = 0.0;
         }
     }
-    let stats = cg.solve(&mat, &b, &mut sol, prm.tol, prm.max_iter);
+    let stats = cg.solve(mat, b, sol, prm.tol, prm.max_iter);
     for (r, s) in sol.iter().enumerate() {
         p.pressure[first + r] = if s.is_finite() { s.max(0.0) } else { *s };
     }

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::SimError;
 use crate::inlet::Inlet;
 use crate::kernel::Kernel;
-use crate::linalg::Cg;
+use crate::linalg::System;
 use crate::neighbors::{build_list, sort_by_cell, Grid, GroupCells, NeighborList};
 use crate::observe::{Clusters, Observables, Observer};
 use crate::par;
@@ -81,8 +81,9 @@ pub struct Solver<const D: usize> {
     surface: Vec<bool>,
     gdot_raw: Vec<f64>,
     gdot_smooth: Vec<f64>,
-    visc_cg: Cg,
-    ppe_cg: Cg,
+    visc_sys: System,
+    ppe_sys: System,
+    collide_dv: Vec<SVector<f64, D>>,
     pub phase_times: PhaseTimes,
 }
 
@@ -162,8 +163,9 @@ impl<const D: usize> Solver<D> {
             surface: Vec::new(),
             gdot_raw: Vec::new(),
             gdot_smooth: Vec::new(),
-            visc_cg: Cg::with_incomplete_cholesky(),
-            ppe_cg: Cg::with_incomplete_cholesky(),
+            visc_sys: System::with_incomplete_cholesky(),
+            ppe_sys: System::with_incomplete_cholesky(),
+            collide_dv: Vec::new(),
             phase_times: PhaseTimes::default(),
         };
         solver.open_due_gates();
@@ -389,7 +391,7 @@ impl<const D: usize> Solver<D> {
             dt,
             &self.gravity,
             self.spec.viscosity_tolerance,
-            &mut self.visc_cg,
+            &mut self.visc_sys,
             &mut self.u_star,
         );
         let t2 = std::time::Instant::now();
@@ -431,7 +433,7 @@ impl<const D: usize> Solver<D> {
             &self.n_star,
             &mut self.surface,
             &prm,
-            &mut self.ppe_cg,
+            &mut self.ppe_sys,
         );
         let t3 = std::time::Instant::now();
 
@@ -514,7 +516,8 @@ impl<const D: usize> Solver<D> {
         } else {
             (&self.p.pos, &self.p.vel[fs..])
         };
-        let mut dv = vec![SVector::<f64, D>::zeros(); nf];
+        let mut dv = std::mem::take(&mut self.collide_dv);
+        dv.resize(nf, SVector::zeros());
         par::fill(&mut dv, |f| {
             let i = fs + f;
             let mut acc = SVector::<f64, D>::zeros();
@@ -553,6 +556,7 @@ impl<const D: usize> Solver<D> {
                 }
             }
         }
+        self.collide_dv = dv;
     }
 
     fn emit(&mut self, dt: f64) {

@@ -21,7 +21,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use crate::kernel::{weight, Kernel};
-use crate::linalg::{Cg, Csr, SolveStats};
+use crate::linalg::{SolveStats, System};
 use crate::neighbors::NeighborList;
 use crate::par;
 use crate::particles::Particles;
@@ -101,13 +101,13 @@ pub fn implicit_predict<const D: usize>(
     dt: f64,
     gravity: &SVector<f64, D>,
     tol: f64,
-    cg: &mut Cg,
+    sys: &mut System,
     u_star: &mut Vec<SVector<f64, D>>,
 ) -> SolveStats {
     let fs = p.fluid_start();
     let nf = p.n_fluid();
     let c = dt / density * k.laplacian_coefficient();
-    let mat = Csr::assemble(nf, |f, entries| {
+    sys.mat.assemble_into(nf, |f, entries| {
         let i = fs + f;
         let xi = p.pos[i];
         let mut diag = 1.0;
@@ -136,13 +136,16 @@ pub fn implicit_predict<const D: usize>(
         converged: true,
         ..Default::default()
     };
-    let mut b = vec![0.0; nf];
-    let mut x = vec![0.0; nf];
+    let System { mat, b, x, cg } = sys;
+    b.resize(nf, 0.0);
+    x.resize(nf, 0.0);
+    // one factorisation serves the D component solves (same matrix)
+    cg.prepare(mat);
     for comp in 0..D {
-        par::fill(&mut b, |f| p.vel[fs + f][comp]);
+        par::fill(b, |f| p.vel[fs + f][comp]);
         // warm start from the old velocity
-        x.copy_from_slice(&b);
-        let s = cg.solve(&mat, &b, &mut x, tol, 2000);
+        x.copy_from_slice(b);
+        let s = cg.solve_prepared(mat, b, x, tol, 2000);
         stats.iterations += s.iterations;
         stats.relative_residual = stats.relative_residual.max(s.relative_residual);
         stats.converged &= s.converged;
