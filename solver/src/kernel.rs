@@ -11,6 +11,20 @@ pub fn weight(r: f64, re: f64) -> f64 {
     }
 }
 
+/// `weight(r2.sqrt(), re)` for a squared distance, without the square root for a
+/// point clearly outside the support: same bits as `weight` (if
+/// `r2 >= re^2 (1 + 1e-9)` then the rounded `sqrt(r2)` exceeds `re`, so `weight`
+/// is 0 there too). Most listed neighbours lie outside `re_n`, so this saves
+/// most of the square roots of the re_n operators (issue 7).
+#[inline]
+pub fn weight_sq(r2: f64, re: f64) -> f64 {
+    if r2 >= re * re * (1.0 + 1e-9) {
+        0.0
+    } else {
+        weight(r2.sqrt(), re)
+    }
+}
+
 /// Reference number density `n0 = sum w` and Laplacian constant
 /// `lambda = sum r^2 w / sum w` around one interior particle of a square (2D)
 /// or cubic (3D) lattice of spacing `l0`; `re` is given in metres.
@@ -110,6 +124,18 @@ mod tests {
         let (n_b, l_b) = lattice_constants(2, 0.01, 0.031);
         assert!((n_a - n_b).abs() < 1e-9);
         assert!((l_a * 1e-4 - l_b).abs() < 1e-12);
+    }
+
+    #[test]
+    fn weight_sq_matches_weight() {
+        let re = 2.1 * 0.0083;
+        for k in 0..20000 {
+            let r = re * (k as f64 / 10000.0);
+            for r in [r, re, re * (1.0 - 1e-16), re * (1.0 + 1e-16)] {
+                let r2 = r * r;
+                assert_eq!(weight_sq(r2, re).to_bits(), weight(r2.sqrt(), re).to_bits());
+            }
+        }
     }
 
     #[test]

@@ -10,7 +10,7 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::kernel::{weight, Kernel};
+use crate::kernel::{weight_sq, Kernel};
 use crate::linalg::{SolveStats, System};
 use crate::neighbors::NeighborList;
 use crate::par;
@@ -32,7 +32,7 @@ pub fn number_density<const D: usize>(
         let xi = x[i];
         nbr.of(i)
             .iter()
-            .map(|&j| weight((x[j as usize] - xi).norm(), k.re_n))
+            .map(|&j| weight_sq((x[j as usize] - xi).norm_squared(), k.re_n))
             .sum()
     });
 }
@@ -106,7 +106,7 @@ pub fn solve<const D: usize>(
             if j < first {
                 continue;
             }
-            let w = weight((x[j] - xi).norm(), k.re_l);
+            let w = weight_sq((x[j] - xi).norm_squared(), k.re_l);
             if w == 0.0 {
                 continue;
             }
@@ -133,7 +133,7 @@ pub fn solve<const D: usize>(
                 let j = j as usize;
                 let d = x[j] - xi;
                 let r2 = d.norm_squared();
-                let w = weight(r2.sqrt(), k.re_n);
+                let w = weight_sq(r2, k.re_n);
                 if w != 0.0 {
                     div += (vel(j) - ui).dot(&d) * w / r2;
                 }
@@ -200,7 +200,7 @@ pub fn gradient<const D: usize>(
             }
             let d = x[j] - xi;
             let r2 = d.norm_squared();
-            let w = weight(r2.sqrt(), k.re_n);
+            let w = weight_sq(r2, k.re_n);
             if w != 0.0 {
                 g += d * ((p.pressure[j] - p_hat) * w / r2);
                 if corrected {

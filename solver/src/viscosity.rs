@@ -20,7 +20,7 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::kernel::{weight, Kernel};
+use crate::kernel::{weight_sq, Kernel};
 use crate::linalg::{SolveStats, System};
 use crate::neighbors::NeighborList;
 use crate::par;
@@ -48,7 +48,7 @@ pub fn shear_rates<const D: usize>(
             let j = j as usize;
             let d = p.pos[j] - xi;
             let r2 = d.norm_squared();
-            let w = weight(r2.sqrt(), k.re_n);
+            let w = weight_sq(r2, k.re_n);
             if w == 0.0 {
                 continue;
             }
@@ -81,7 +81,7 @@ pub fn smooth<const D: usize>(
             if j < fs {
                 continue;
             }
-            let w = weight((p.pos[j] - p.pos[i]).norm(), k.re_n);
+            let w = weight_sq((p.pos[j] - p.pos[i]).norm_squared(), k.re_n);
             num += w * raw[j - fs];
             den += w;
         }
@@ -113,7 +113,7 @@ pub fn implicit_predict<const D: usize>(
         let mut diag = 1.0;
         for &j in nbr.of(i) {
             let j = j as usize;
-            let w = weight((p.pos[j] - xi).norm(), k.re_l);
+            let w = weight_sq((p.pos[j] - xi).norm_squared(), k.re_l);
             if w == 0.0 {
                 continue;
             }
