@@ -12,6 +12,7 @@
 
 use rayon::prelude::*;
 
+use crate::multigrid::Multigrid;
 use crate::par;
 
 /// One chunk's rows while a matrix is assembled in parallel.
@@ -114,6 +115,12 @@ impl Csr {
             self.col.extend_from_slice(&part.col);
             self.val.extend_from_slice(&part.val);
         }
+    }
+
+    /// Row i of `A x`.
+    #[inline]
+    pub fn row_times(&self, i: usize, x: &[f64]) -> f64 {
+        self.row_dot(i, x)
     }
 
     #[inline]
@@ -331,7 +338,7 @@ pub struct SolveStats {
 }
 
 /// Reused buffers of the conjugate-gradient solver.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct Cg {
     r: Vec<f64>,
     z: Vec<f64>,
@@ -341,6 +348,29 @@ pub struct Cg {
     /// Use the block IC(0) preconditioner (else Jacobi).
     pub incomplete_cholesky: bool,
     ic: BlockIc,
+    /// Systems with at least this many rows use the aggregation multigrid
+    /// preconditioner instead (`usize::MAX`, the default: never).
+    pub multigrid_min_rows: usize,
+    mg: Multigrid,
+    use_mg: bool,
+}
+
+impl Default for Cg {
+    /// Jacobi preconditioner.
+    fn default() -> Cg {
+        Cg {
+            r: Vec::new(),
+            z: Vec::new(),
+            p: Vec::new(),
+            q: Vec::new(),
+            inv_diag: Vec::new(),
+            incomplete_cholesky: false,
+            ic: BlockIc::default(),
+            multigrid_min_rows: usize::MAX,
+            mg: Multigrid::default(),
+            use_mg: false,
+        }
+    }
 }
 
 /// A linear system's reused storage: matrix, right-hand side, solution and solver.
@@ -380,12 +410,33 @@ impl Cg {
     pub fn with_incomplete_cholesky() -> Cg {
         Cg {
             incomplete_cholesky: true,
+            multigrid_min_rows: usize::MAX,
             ..Default::default()
         }
     }
 
-    fn precondition(&mut self) {
-        if self.incomplete_cholesky {
+    /// Aggregation multigrid preconditioner (see `multigrid`) for every size.
+    pub fn with_multigrid() -> Cg {
+        Cg {
+            incomplete_cholesky: true,
+            multigrid_min_rows: 0,
+            ..Default::default()
+        }
+    }
+
+    /// Levels of the multigrid hierarchy of the last solve (0: not used).
+    pub fn multigrid_levels(&self) -> usize {
+        if self.use_mg {
+            self.mg.levels()
+        } else {
+            0
+        }
+    }
+
+    fn precondition(&mut self, a: &Csr) {
+        if self.use_mg {
+            self.mg.apply(a, &self.r, &mut self.z);
+        } else if self.incomplete_cholesky {
             self.ic.apply(&self.r, &mut self.z);
         } else {
             let (r, inv) = (&self.r, &self.inv_diag);
@@ -406,7 +457,10 @@ impl Cg {
         ] {
             v.resize(n, 0.0);
         }
-        if self.incomplete_cholesky {
+        self.use_mg = n >= self.multigrid_min_rows;
+        if self.use_mg {
+            self.mg.setup(a);
+        } else if self.incomplete_cholesky {
             self.ic.refactor(a);
         } else {
             par::fill(&mut self.inv_diag, |i| {
@@ -470,7 +524,7 @@ impl Cg {
                 converged: true,
             };
         }
-        self.precondition();
+        self.precondition(a);
         self.p.copy_from_slice(&self.z);
         let mut rz = dot(&self.r, &self.z);
         let mut it = 0;
@@ -494,7 +548,7 @@ impl Cg {
             if res <= tol * b_norm {
                 break;
             }
-            self.precondition();
+            self.precondition(a);
             let rz_new = dot(&self.r, &self.z);
             let beta = rz_new / rz;
             rz = rz_new;

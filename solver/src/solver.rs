@@ -19,6 +19,13 @@ use crate::scene::{Material, ObserveSpec, Scene, SolverSpec, TimeControl};
 use crate::setup;
 use crate::viscosity;
 
+/// PPE systems with at least this many rows are preconditioned by aggregation
+/// multigrid (`multigrid.rs`), smaller ones by block IC(0). Measured on the 2D dam
+/// break (issue 7, docs/BENCH.md): multigrid takes 7.5 instead of 25 iterations at
+/// 3e3 particles and wins from there on; at 1.3e3 (lflow) IC(0) is still cheaper.
+/// `usize::MAX` switches multigrid off.
+pub const PPE_MULTIGRID_MIN_ROWS: usize = 2048;
+
 /// Wall-clock split of the last step's phases (s), for benchmarks.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct PhaseTimes {
@@ -164,7 +171,11 @@ impl<const D: usize> Solver<D> {
             gdot_raw: Vec::new(),
             gdot_smooth: Vec::new(),
             visc_sys: System::with_incomplete_cholesky(),
-            ppe_sys: System::with_incomplete_cholesky(),
+            ppe_sys: {
+                let mut s = System::with_incomplete_cholesky();
+                s.cg.multigrid_min_rows = PPE_MULTIGRID_MIN_ROWS;
+                s
+            },
             collide_dv: Vec::new(),
             phase_times: PhaseTimes::default(),
         };

@@ -1,0 +1,433 @@
+//! Aggregation multigrid preconditioner for the symmetric M-matrices of the PPE
+//! (issue 7: keep the CG iteration count nearly flat as the particle count grows,
+//! where block IC(0) went from 58 iterations at 1e4 particles to 237 at 1e5).
+//!
+//! Method: plain (unsmoothed) aggregation AMG used as a CG preconditioner
+//! (Vanek, Mandel & Brezina 1996, Computing 56, for the aggregation; Notay 2010,
+//! ETNA 37, for aggregation AMG as a Krylov preconditioner):
+//!
+//! - Aggregates: a row's strong couplings are the off-diagonals with
+//!   `|a_ij| >= THETA max_k |a_ik|`; first pass, a row whose strong neighbours are all
+//!   free forms an aggregate with them; second pass, a left-over row joins the
+//!   aggregate of its strongest aggregated neighbour. With the MPS weight
+//!   `re/r - 1` and THETA = 0.5 the strong couplings are the 8 (2D) nearest lattice
+//!   neighbours, so the coarsening is about 3 per axis, like a geometric grid.
+//!   Rows without off-diagonals (Dirichlet rows) get no aggregate.
+//! - Prolongation P piecewise constant; Galerkin coarse matrix `P^T A P`.
+//! - Symmetric V-cycle: smoothing with the block IC(0) of each level before and
+//!   after the coarse correction (the same symmetric M both times, so the
+//!   preconditioner is symmetric positive definite, as CG needs), a dense Cholesky
+//!   solve on the coarsest level.
+//!
+//! Determinism: aggregation is serial; every parallel loop writes disjoint outputs
+//! or sums in fixed order, so the result is bit-identical on any thread count.
+
+use crate::linalg::{BlockIc, Csr};
+use crate::par;
+
+/// Relative strength threshold of a coupling.
+const THETA: f64 = 0.5;
+/// A level with at most this many rows is solved directly.
+const COARSE_MAX: usize = 200;
+/// Stop coarsening when a level keeps more than this share of its rows.
+const MIN_REDUCTION: f64 = 0.75;
+/// Row without an aggregate.
+const NONE: u32 = u32::MAX;
+
+/// Dense Cholesky factor of a small SPD matrix (lower triangle, row-major).
+#[derive(Debug, Clone, Default)]
+struct DenseCholesky {
+    n: usize,
+    l: Vec<f64>,
+}
+
+impl DenseCholesky {
+    fn factor(&mut self, a: &Csr) {
+        let n = a.rows();
+        self.n = n;
+        self.l.clear();
+        self.l.resize(n * n, 0.0);
+        for i in 0..n {
+            self.l[i * n + i] = a.diag[i];
+            for k in a.row_ptr[i] as usize..a.row_ptr[i + 1] as usize {
+                self.l[i * n + a.col[k] as usize] = a.val[k];
+            }
+        }
+        for j in 0..n {
+            let mut d = self.l[j * n + j];
+            for k in 0..j {
+                d -= self.l[j * n + k] * self.l[j * n + k];
+            }
+            // SPD in exact arithmetic; guard a round-off breakdown.
+            let d = if d > 0.0 {
+                d.sqrt()
+            } else {
+                self.l[j * n + j].abs().sqrt().max(1e-150)
+            };
+            self.l[j * n + j] = d;
+            for i in j + 1..n {
+                let mut s = self.l[i * n + j];
+                for k in 0..j {
+                    s -= self.l[i * n + k] * self.l[j * n + k];
+                }
+                self.l[i * n + j] = s / d;
+            }
+        }
+    }
+
+    fn solve(&self, b: &[f64], x: &mut [f64]) {
+        let n = self.n;
+        for i in 0..n {
+            let mut s = b[i];
+            for k in 0..i {
+                s -= self.l[i * n + k] * x[k];
+            }
+            x[i] = s / self.l[i * n + i];
+        }
+        for i in (0..n).rev() {
+            let mut s = x[i];
+            for k in i + 1..n {
+                s -= self.l[k * n + i] * x[k];
+            }
+            x[i] = s / self.l[i * n + i];
+        }
+    }
+}
+
+/// Work vectors of one level.
+#[derive(Debug, Clone, Default)]
+struct LevelBuf {
+    b: Vec<f64>,
+    x: Vec<f64>,
+    r: Vec<f64>,
+    t: Vec<f64>,
+}
+
+/// The aggregation of one level into the next.
+#[derive(Debug, Clone, Default)]
+struct Aggregation {
+    /// Row -> aggregate (row of the next level), or NONE.
+    of: Vec<u32>,
+    /// Rows of aggregate I: `rows[ptr[I]..ptr[I+1]]`, ascending.
+    ptr: Vec<u32>,
+    rows: Vec<u32>,
+}
+
+impl Aggregation {
+    /// Aggregate the rows of `a`; returns the number of aggregates.
+    fn build(&mut self, a: &Csr) -> usize {
+        let n = a.rows();
+        self.of.clear();
+        self.of.resize(n, NONE);
+        let strong_min = |i: usize| -> f64 {
+            let (s, e) = (a.row_ptr[i] as usize, a.row_ptr[i + 1] as usize);
+            THETA * a.val[s..e].iter().fold(0.0f64, |m, v| m.max(v.abs()))
+        };
+        let mut count = 0u32;
+        // pass 1: seeds whose strong neighbourhood is entirely free
+        for i in 0..n {
+            let (s, e) = (a.row_ptr[i] as usize, a.row_ptr[i + 1] as usize);
+            if self.of[i] != NONE || s == e {
+                continue;
+            }
+            let th = strong_min(i);
+            let free = (s..e).all(|k| a.val[k].abs() < th || self.of[a.col[k] as usize] == NONE);
+            if !free {
+                continue;
+            }
+            self.of[i] = count;
+            for k in s..e {
+                if a.val[k].abs() >= th {
+                    self.of[a.col[k] as usize] = count;
+                }
+            }
+            count += 1;
+        }
+        // pass 2: left-over rows join their strongest aggregated neighbour
+        for i in 0..n {
+            let (s, e) = (a.row_ptr[i] as usize, a.row_ptr[i + 1] as usize);
+            if self.of[i] != NONE || s == e {
+                continue;
+            }
+            let mut best = (0.0, NONE);
+            for k in s..e {
+                let g = self.of[a.col[k] as usize];
+                if g != NONE && a.val[k].abs() > best.0 {
+                    best = (a.val[k].abs(), g);
+                }
+            }
+            if best.1 == NONE {
+                // every neighbour is also left over: a new aggregate
+                best.1 = count;
+                count += 1;
+            }
+            self.of[i] = best.1;
+        }
+        // members of each aggregate (counting sort, rows ascending)
+        let nc = count as usize;
+        self.ptr.clear();
+        self.ptr.resize(nc + 1, 0);
+        for &g in &self.of {
+            if g != NONE {
+                self.ptr[g as usize + 1] += 1;
+            }
+        }
+        for c in 0..nc {
+            self.ptr[c + 1] += self.ptr[c];
+        }
+        self.rows.clear();
+        self.rows.resize(self.ptr[nc] as usize, 0);
+        let mut fill: Vec<u32> = self.ptr[..nc].to_vec();
+        for (i, &g) in self.of.iter().enumerate() {
+            if g != NONE {
+                let slot = &mut fill[g as usize];
+                self.rows[*slot as usize] = i as u32;
+                *slot += 1;
+            }
+        }
+        nc
+    }
+
+    fn members(&self, c: usize) -> &[u32] {
+        &self.rows[self.ptr[c] as usize..self.ptr[c + 1] as usize]
+    }
+
+    /// Galerkin coarse matrix `P^T A P` into `out`.
+    fn coarse_matrix(&self, a: &Csr, nc: usize, out: &mut Csr) {
+        out.assemble_into(nc, |c, entries| {
+            for &i in self.members(c) {
+                let i = i as usize;
+                for k in a.row_ptr[i] as usize..a.row_ptr[i + 1] as usize {
+                    let g = self.of[a.col[k] as usize];
+                    if g != NONE {
+                        entries.push((g, a.val[k]));
+                    }
+                }
+            }
+            entries.sort_unstable_by(|x, y| x.0.cmp(&y.0));
+            // merge duplicates; the own aggregate goes to the diagonal
+            let mut diag: f64 = self.members(c).iter().map(|&i| a.diag[i as usize]).sum();
+            let mut w = 0;
+            for r in 0..entries.len() {
+                let (g, v) = entries[r];
+                if g as usize == c {
+                    diag += v;
+                } else if w > 0 && entries[w - 1].0 == g {
+                    entries[w - 1].1 += v;
+                } else {
+                    entries[w] = (g, v);
+                    w += 1;
+                }
+            }
+            entries.truncate(w);
+            diag
+        });
+    }
+}
+
+/// Aggregation-AMG V-cycle preconditioner; all buffers are reused across setups.
+#[derive(Debug, Clone, Default)]
+pub struct Multigrid {
+    /// `coarse[l]` is the matrix of level l + 1 (level 0 is the caller's matrix).
+    coarse: Vec<Csr>,
+    /// `aggs[l]` maps level l to level l + 1.
+    aggs: Vec<Aggregation>,
+    /// Smoother of every level but the coarsest.
+    smoothers: Vec<BlockIc>,
+    direct: DenseCholesky,
+    bufs: Vec<LevelBuf>,
+    levels: usize,
+}
+
+impl Multigrid {
+    /// Number of levels of the last setup (1 = direct solve only).
+    pub fn levels(&self) -> usize {
+        self.levels
+    }
+
+    /// Build the hierarchy of `a` (symmetric, positive definite M-matrix).
+    pub fn setup(&mut self, a: &Csr) {
+        let mut l = 0;
+        loop {
+            let (n, next) = {
+                let al = if l == 0 { a } else { &self.coarse[l - 1] };
+                let n = al.rows();
+                if n <= COARSE_MAX {
+                    (n, None)
+                } else {
+                    if self.aggs.len() <= l {
+                        self.aggs.push(Aggregation::default());
+                    }
+                    let nc = self.aggs[l].build(al);
+                    if nc == 0 || nc as f64 > MIN_REDUCTION * n as f64 {
+                        (n, None)
+                    } else {
+                        (n, Some(nc))
+                    }
+                }
+            };
+            if self.bufs.len() <= l {
+                self.bufs.push(LevelBuf::default());
+            }
+            let buf = &mut self.bufs[l];
+            for v in [&mut buf.b, &mut buf.x, &mut buf.r, &mut buf.t] {
+                v.resize(n, 0.0);
+            }
+            let al = if l == 0 { a } else { &self.coarse[l - 1] };
+            match next {
+                None => {
+                    self.direct.factor(al);
+                    self.levels = l + 1;
+                    return;
+                }
+                Some(nc) => {
+                    if self.smoothers.len() <= l {
+                        self.smoothers.push(BlockIc::default());
+                    }
+                    self.smoothers[l].refactor(al);
+                    if self.coarse.len() <= l {
+                        self.coarse.push(Csr::default());
+                    }
+                    let mut next_mat = std::mem::take(&mut self.coarse[l]);
+                    let al = if l == 0 { a } else { &self.coarse[l - 1] };
+                    self.aggs[l].coarse_matrix(al, nc, &mut next_mat);
+                    self.coarse[l] = next_mat;
+                }
+            }
+            l += 1;
+        }
+    }
+
+    /// z = B r, one V-cycle from zero (B symmetric positive definite).
+    pub fn apply(&mut self, a: &Csr, r: &[f64], z: &mut [f64]) {
+        let n = a.rows();
+        self.bufs[0].b[..n].copy_from_slice(&r[..n]);
+        let ctx = Ctx {
+            coarse: &self.coarse,
+            aggs: &self.aggs,
+            smoothers: &self.smoothers,
+            direct: &self.direct,
+            levels: self.levels,
+        };
+        ctx.cycle(0, a, &mut self.bufs);
+        z[..n].copy_from_slice(&self.bufs[0].x[..n]);
+    }
+}
+
+/// The read-only hierarchy during a cycle.
+struct Ctx<'a> {
+    coarse: &'a [Csr],
+    aggs: &'a [Aggregation],
+    smoothers: &'a [BlockIc],
+    direct: &'a DenseCholesky,
+    levels: usize,
+}
+
+impl Ctx<'_> {
+    /// bufs[0].x = B_l bufs[0].b on level l with matrix `a`.
+    fn cycle(&self, l: usize, a: &Csr, bufs: &mut [LevelBuf]) {
+        let (cur, rest) = match bufs.split_first_mut() {
+            Some(s) => s,
+            None => return,
+        };
+        if l + 1 == self.levels {
+            self.direct.solve(&cur.b, &mut cur.x);
+            return;
+        }
+        let sm = &self.smoothers[l];
+        let agg = &self.aggs[l];
+        // pre-smoothing from zero: x = M^-1 b
+        sm.apply(&cur.b, &mut cur.x);
+        // residual, restricted: b_c[I] = sum_{i in I} (b - A x)_i
+        {
+            let (b, x) = (&cur.b, &cur.x);
+            par::fill(&mut cur.r, |i| b[i] - a.row_times(i, x));
+        }
+        let next = &mut rest[0];
+        {
+            let r = &cur.r;
+            par::fill(&mut next.b, |c| {
+                agg.members(c).iter().map(|&i| r[i as usize]).sum()
+            });
+        }
+        self.cycle(l + 1, &self.coarse[l], rest);
+        // prolongate and correct
+        {
+            let xc = &rest[0].x;
+            par::update(&mut cur.x, |i, xi| {
+                let g = agg.of[i];
+                if g != NONE {
+                    *xi += xc[g as usize];
+                }
+            });
+        }
+        // post-smoothing: x += M^-1 (b - A x)
+        {
+            let (b, x) = (&cur.b, &cur.x);
+            par::fill(&mut cur.r, |i| b[i] - a.row_times(i, x));
+        }
+        sm.apply(&cur.r, &mut cur.t);
+        let t = &cur.t;
+        par::update(&mut cur.x, |i, xi| *xi += t[i]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::linalg::Cg;
+
+    /// 2D 5-point Poisson with a small shift: CG with the multigrid preconditioner
+    /// reproduces a known solution with few iterations that hardly grow with n,
+    /// and the same bits on 1 and 2 threads.
+    #[test]
+    fn multigrid_cg_solves_poisson_with_flat_iterations() {
+        let mut its = Vec::new();
+        for m in [40usize, 80, 160] {
+            let n = m * m;
+            let a = Csr::assemble(n, |i, e| {
+                let (x, y) = (i % m, i / m);
+                if y > 0 {
+                    e.push(((i - m) as u32, -1.0));
+                }
+                if x > 0 {
+                    e.push(((i - 1) as u32, -1.0));
+                }
+                if x + 1 < m {
+                    e.push(((i + 1) as u32, -1.0));
+                }
+                if y + 1 < m {
+                    e.push(((i + m) as u32, -1.0));
+                }
+                4.0 + 1e-4
+            });
+            let x_true: Vec<f64> = (0..n).map(|i| (i as f64 * 0.01).sin()).collect();
+            let mut b = vec![0.0; n];
+            a.mul(&x_true, &mut b);
+            let run = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                pool.install(|| {
+                    let mut cg = Cg::with_multigrid();
+                    let mut x = vec![0.0; n];
+                    let st = cg.solve(&a, &b, &mut x, 1e-10, 500);
+                    (st, x)
+                })
+            };
+            let (st, x) = run(1);
+            let (_, x2) = run(2);
+            assert!(st.converged, "{st:?}");
+            assert!(x.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits()));
+            let err = x
+                .iter()
+                .zip(&x_true)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f64::max);
+            assert!(err < 1e-6, "max error {err}");
+            its.push(st.iterations);
+        }
+        assert!(its[2] <= 2 * its[0] && its[2] < 40, "iterations {its:?}");
+    }
+}
