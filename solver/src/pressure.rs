@@ -10,8 +10,8 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::kernel::{weight, Kernel};
-use crate::linalg::{Cg, Csr, SolveStats};
+use crate::kernel::{weight_sq, Kernel};
+use crate::linalg::{SolveStats, System};
 use crate::neighbors::NeighborList;
 use crate::par;
 use crate::particles::Particles;
@@ -32,7 +32,7 @@ pub fn number_density<const D: usize>(
         let xi = x[i];
         nbr.of(i)
             .iter()
-            .map(|&j| weight((x[j as usize] - xi).norm(), k.re_n))
+            .map(|&j| weight_sq((x[j as usize] - xi).norm_squared(), k.re_n))
             .sum()
     });
 }
@@ -65,7 +65,7 @@ pub fn solve<const D: usize>(
     n_star: &[f64],
     surface: &mut Vec<bool>,
     prm: &PpeParams,
-    cg: &mut Cg,
+    sys: &mut System,
 ) -> SolveStats {
     let first = p.n_dummy;
     let fs = p.fluid_start();
@@ -93,7 +93,8 @@ pub fn solve<const D: usize>(
             SVector::zeros()
         }
     };
-    let mat = Csr::assemble(rows, |r, entries| {
+    let System { mat, b, x: sol, cg } = sys;
+    mat.assemble_into(rows, |r, entries| {
         if surface[r] {
             return 1.0;
         }
@@ -105,7 +106,7 @@ pub fn solve<const D: usize>(
             if j < first {
                 continue;
             }
-            let w = weight((x[j] - xi).norm(), k.re_l);
+            let w = weight_sq((x[j] - xi).norm_squared(), k.re_l);
             if w == 0.0 {
                 continue;
             }
@@ -117,8 +118,8 @@ pub fn solve<const D: usize>(
         }
         diag
     });
-    let mut b = vec![0.0; rows];
-    par::fill(&mut b, |r| {
+    b.resize(rows, 0.0);
+    par::fill(b, |r| {
         if surface[r] {
             return 0.0;
         }
@@ -132,7 +133,7 @@ pub fn solve<const D: usize>(
                 let j = j as usize;
                 let d = x[j] - xi;
                 let r2 = d.norm_squared();
-                let w = weight(r2.sqrt(), k.re_n);
+                let w = weight_sq(r2, k.re_n);
                 if w != 0.0 {
                     div += (vel(j) - ui).dot(&d) * w / r2;
                 }
@@ -141,13 +142,14 @@ pub fn solve<const D: usize>(
         }
         rhs
     });
-    let mut sol: Vec<f64> = p.pressure[first..].to_vec();
+    sol.clear();
+    sol.extend_from_slice(&p.pressure[first..]);
     for (r, s) in sol.iter_mut().enumerate() {
         if surface[r] {
             *s = 0.0;
         }
     }
-    let stats = cg.solve(&mat, &b, &mut sol, prm.tol, prm.max_iter);
+    let stats = cg.solve(mat, b, sol, prm.tol, prm.max_iter);
     for (r, s) in sol.iter().enumerate() {
         p.pressure[first + r] = if s.is_finite() { s.max(0.0) } else { *s };
     }
@@ -198,7 +200,7 @@ pub fn gradient<const D: usize>(
             }
             let d = x[j] - xi;
             let r2 = d.norm_squared();
-            let w = weight(r2.sqrt(), k.re_n);
+            let w = weight_sq(r2, k.re_n);
             if w != 0.0 {
                 g += d * ((p.pressure[j] - p_hat) * w / r2);
                 if corrected {

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::SimError;
 use crate::inlet::Inlet;
 use crate::kernel::Kernel;
-use crate::linalg::Cg;
+use crate::linalg::System;
 use crate::neighbors::{build_list, sort_by_cell, Grid, GroupCells, NeighborList};
 use crate::observe::{Clusters, Observables, Observer};
 use crate::par;
@@ -18,6 +18,13 @@ use crate::rheology::Rheology;
 use crate::scene::{Material, ObserveSpec, Scene, SolverSpec, TimeControl};
 use crate::setup;
 use crate::viscosity;
+
+/// PPE systems with at least this many rows are preconditioned by aggregation
+/// multigrid (`multigrid.rs`), smaller ones by block IC(0). Measured on the 2D dam
+/// break (issue 7, docs/BENCH.md): multigrid takes 7.5 instead of 25 iterations at
+/// 3e3 particles and wins from there on; at 1.3e3 (lflow) IC(0) is still cheaper.
+/// `usize::MAX` switches multigrid off.
+pub const PPE_MULTIGRID_MIN_ROWS: usize = 2048;
 
 /// Wall-clock split of the last step's phases (s), for benchmarks.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -81,8 +88,9 @@ pub struct Solver<const D: usize> {
     surface: Vec<bool>,
     gdot_raw: Vec<f64>,
     gdot_smooth: Vec<f64>,
-    visc_cg: Cg,
-    ppe_cg: Cg,
+    visc_sys: System,
+    ppe_sys: System,
+    collide_dv: Vec<SVector<f64, D>>,
     pub phase_times: PhaseTimes,
 }
 
@@ -162,8 +170,13 @@ impl<const D: usize> Solver<D> {
             surface: Vec::new(),
             gdot_raw: Vec::new(),
             gdot_smooth: Vec::new(),
-            visc_cg: Cg::with_incomplete_cholesky(),
-            ppe_cg: Cg::with_incomplete_cholesky(),
+            visc_sys: System::with_incomplete_cholesky(),
+            ppe_sys: {
+                let mut s = System::with_incomplete_cholesky();
+                s.cg.multigrid_min_rows = PPE_MULTIGRID_MIN_ROWS;
+                s
+            },
+            collide_dv: Vec::new(),
             phase_times: PhaseTimes::default(),
         };
         solver.open_due_gates();
@@ -410,7 +423,7 @@ impl<const D: usize> Solver<D> {
             dt,
             &self.gravity,
             self.spec.viscosity_tolerance,
-            &mut self.visc_cg,
+            &mut self.visc_sys,
             &mut self.u_star,
         );
         let t2 = std::time::Instant::now();
@@ -452,7 +465,7 @@ impl<const D: usize> Solver<D> {
             &self.n_star,
             &mut self.surface,
             &prm,
-            &mut self.ppe_cg,
+            &mut self.ppe_sys,
         );
         let t3 = std::time::Instant::now();
 
@@ -535,7 +548,8 @@ impl<const D: usize> Solver<D> {
         } else {
             (&self.p.pos, &self.p.vel[fs..])
         };
-        let mut dv = vec![SVector::<f64, D>::zeros(); nf];
+        let mut dv = std::mem::take(&mut self.collide_dv);
+        dv.resize(nf, SVector::zeros());
         par::fill(&mut dv, |f| {
             let i = fs + f;
             let mut acc = SVector::<f64, D>::zeros();
@@ -574,6 +588,7 @@ impl<const D: usize> Solver<D> {
                 }
             }
         }
+        self.collide_dv = dv;
     }
 
     fn emit(&mut self, dt: f64) {
