@@ -34,6 +34,10 @@ pub struct Particles<const D: usize> {
     pub id: Vec<u32>,
     /// Gate index of a wall/dummy particle, `NO_GATE` otherwise.
     pub gate: Vec<u16>,
+    /// Depth (m) of a wall/dummy particle below the solid's surface, half a
+    /// spacing for the first layer; 0 for fluid. Sets the mirrored no-slip
+    /// velocity of the viscous term (`viscosity::no_slip_factor`).
+    pub depth: Vec<f64>,
     pub n_dummy: usize,
     pub n_wall: usize,
     /// Next id to hand out.
@@ -63,6 +67,7 @@ impl<const D: usize> Particles<D> {
             shear_rate: Vec::new(),
             id: Vec::new(),
             gate: Vec::new(),
+            depth: Vec::new(),
             n_dummy: 0,
             n_wall: 0,
             next_id: 0,
@@ -110,6 +115,7 @@ impl<const D: usize> Particles<D> {
         self.shear_rate.push(0.0);
         self.id.push(self.next_id);
         self.gate.push(NO_GATE);
+        self.depth.push(0.0);
         self.next_id = self.next_id.wrapping_add(1);
     }
 
@@ -131,6 +137,8 @@ impl<const D: usize> Particles<D> {
         retain_by(&mut self.id, &flags, &mut k);
         k = 0;
         retain_by(&mut self.gate, &flags, &mut k);
+        k = 0;
+        retain_by(&mut self.depth, &flags, &mut k);
         self.n_dummy = dummy_kept;
         self.n_wall = wall_kept;
     }

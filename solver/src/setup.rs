@@ -271,8 +271,8 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
     let open_for_walls = |f: u8| f & REACH != 0;
     let offsets = Lattice::<D>::offsets(layers_all);
     let mut particles = Particles::<D>::empty();
-    let mut walls: Vec<(SVector<f64, D>, u16)> = Vec::new();
-    let mut dummies: Vec<(SVector<f64, D>, u16)> = Vec::new();
+    let mut walls: Vec<(SVector<f64, D>, u16, f64)> = Vec::new();
+    let mut dummies: Vec<(SVector<f64, D>, u16, f64)> = Vec::new();
     for idx in 0..lat.len {
         let f = flags[idx];
         let is_gate = f & GATE != 0;
@@ -302,19 +302,22 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
         let d = best.sqrt();
         let x = lat.point(&c);
         let gate = gate_of[idx];
+        // the solid's surface lies half a spacing beyond the last open lattice point
+        let depth = (d - 0.5) * l0;
         if d <= layers_wall as f64 + 1e-9 {
-            walls.push((x, gate));
+            walls.push((x, gate, depth));
         } else if d <= layers_all as f64 + 1e-9 {
-            dummies.push((x, gate));
+            dummies.push((x, gate, depth));
         }
     }
-    for (x, g) in dummies.iter().chain(walls.iter()) {
+    for (x, g, depth) in dummies.iter().chain(walls.iter()) {
         particles.pos.push(*x);
         particles.vel.push(SVector::zeros());
         particles.pressure.push(0.0);
         particles.shear_rate.push(0.0);
         particles.id.push(particles.next_id);
         particles.gate.push(*g);
+        particles.depth.push(*depth);
         particles.next_id += 1;
     }
     particles.n_dummy = dummies.len();

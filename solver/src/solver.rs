@@ -2,7 +2,7 @@
 //! viscous prediction (implicit) -> number density -> PPE -> correction ->
 //! collision guard -> observers. One neighbour list per step serves every operator.
 
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
@@ -86,8 +86,10 @@ pub struct Solver<const D: usize> {
     backup_vel: Vec<SVector<f64, D>>,
     n_star: Vec<f64>,
     surface: Vec<bool>,
-    gdot_raw: Vec<f64>,
+    strain_raw: Vec<SMatrix<f64, D, D>>,
     gdot_smooth: Vec<f64>,
+    /// Distance of each fluid particle from the nearest solid surface (m).
+    wall_gap: Vec<f64>,
     visc_sys: System,
     ppe_sys: System,
     collide_dv: Vec<SVector<f64, D>>,
@@ -168,8 +170,9 @@ impl<const D: usize> Solver<D> {
             backup_vel: Vec::new(),
             n_star: Vec::new(),
             surface: Vec::new(),
-            gdot_raw: Vec::new(),
+            strain_raw: Vec::new(),
             gdot_smooth: Vec::new(),
+            wall_gap: Vec::new(),
             visc_sys: System::with_incomplete_cholesky(),
             ppe_sys: {
                 let mut s = System::with_incomplete_cholesky();
@@ -367,29 +370,31 @@ impl<const D: usize> Solver<D> {
     /// Shear rates of the current velocities (smoothed when asked), stored per particle.
     fn measure_shear_rates(&mut self) {
         let fs = self.p.fluid_start();
-        viscosity::shear_rates(
+        viscosity::wall_distances(&self.p, &self.nbr, &mut self.wall_gap);
+        viscosity::strain_rates(
             &self.kernel,
             &self.p,
             &self.nbr,
             &self.p.vel[fs..],
+            &self.wall_gap,
             self.spec.velocity_gradient == crate::scene::GradientForm::Corrected,
-            &mut self.gdot_raw,
+            &mut self.strain_raw,
         );
-        let mut smooth = std::mem::take(&mut self.gdot_smooth);
-        let rates: &[f64] = if self.spec.smooth_strain_rate {
+        let mut rates = std::mem::take(&mut self.gdot_smooth);
+        if self.spec.smooth_strain_rate {
             viscosity::smooth(
                 &self.kernel,
                 &self.p,
                 &self.nbr,
-                &self.gdot_raw,
-                &mut smooth,
+                &self.strain_raw,
+                &mut rates,
             );
-            &smooth
         } else {
-            &self.gdot_raw
-        };
-        self.p.shear_rate[fs..].copy_from_slice(rates);
-        self.gdot_smooth = smooth;
+            rates.clear();
+            rates.extend(self.strain_raw.iter().map(viscosity::equivalent_rate));
+        }
+        self.p.shear_rate[fs..].copy_from_slice(&rates);
+        self.gdot_smooth = rates;
     }
 
     /// One step of at most `limit` seconds.
@@ -419,6 +424,7 @@ impl<const D: usize> Solver<D> {
             &self.p,
             &self.nbr,
             &self.p.derived.viscosity,
+            &self.wall_gap,
             rho,
             dt,
             &self.gravity,
@@ -813,6 +819,7 @@ fn permute_range<const D: usize>(p: &mut Particles<D>, base: usize, perm: &[u32]
     let old_g: Vec<_> = p.shear_rate[base..base + n].to_vec();
     let old_id: Vec<_> = p.id[base..base + n].to_vec();
     let old_gate: Vec<_> = p.gate[base..base + n].to_vec();
+    let old_depth: Vec<_> = p.depth[base..base + n].to_vec();
     for (k, &src) in perm.iter().enumerate() {
         let s = src as usize;
         p.pos[base + k] = old_pos[s];
@@ -821,5 +828,6 @@ fn permute_range<const D: usize>(p: &mut Particles<D>, base: usize, perm: &[u32]
         p.shear_rate[base + k] = old_g[s];
         p.id[base + k] = old_id[s];
         p.gate[base + k] = old_gate[s];
+        p.depth[base + k] = old_depth[s];
     }
 }

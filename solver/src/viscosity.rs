@@ -9,6 +9,16 @@
 //! viscosity eta_0 = eta (1 + 1/beta) of the seed's bi-viscosity law needs no
 //! time-step cut. Wall and dummy particles are fixed (no-slip, u = 0).
 //!
+//! No-slip walls (Morris, Fox & Zhu 1997, JCP 136): a wall particle at depth
+//! `d_w` below the surface carries, for a fluid particle at distance `d_i`
+//! above it, the mirrored velocity `-(d_w/d_i) u_i`, so a linear profile is
+//! continued through the wall and vanishes on the surface itself. The pair
+//! term then only scales the diagonal by `1 + min(d_w/d_i, 1.5)` (Morris's
+//! cap), keeping the system symmetric positive definite. With the walls at
+//! rest instead, the no-slip plane sat 0.5-0.8 l0 inside the wall: an inclined
+//! Bingham film (validate bingham-poiseuille) slid at 6 mm/s on its floor and
+//! ran 20-40 % fast.
+//!
 //! Gravity is added after the solve, `u* = v + dt g`, not inside its right-hand
 //! side. Under a hydrostatic balance the pressure carries the weight; putting
 //! `dt g` through the implicit viscous operator damps it next to no-slip walls,
@@ -26,8 +36,43 @@ use crate::neighbors::NeighborList;
 use crate::par;
 use crate::particles::Particles;
 
-/// Equivalent shear rate of every fluid particle (indexed from 0 = first fluid)
-/// for the fluid velocity field `vel` (fluid-indexed; walls are at rest).
+/// Largest ratio `d_w / d_i` of the mirrored wall velocity (Morris et al. 1997).
+pub const MIRROR_CAP: f64 = 1.5;
+
+/// Distance of every fluid particle (fluid-indexed) from the nearest solid
+/// surface, estimated as the distance to the nearest wall/dummy particle minus
+/// that particle's depth; infinite where no wall particle is a neighbour.
+pub fn wall_distances<const D: usize>(p: &Particles<D>, nbr: &NeighborList, out: &mut Vec<f64>) {
+    let fs = p.fluid_start();
+    out.resize(p.n_fluid(), f64::INFINITY);
+    par::fill(out, |f| {
+        let i = fs + f;
+        let xi = p.pos[i];
+        let mut best = f64::INFINITY;
+        for &j in nbr.of(i) {
+            let j = j as usize;
+            if j < fs {
+                best = best.min((p.pos[j] - xi).norm() - p.depth[j]);
+            }
+        }
+        best
+    });
+}
+
+/// Factor `1 + min(d_w/d_i, cap)` by which the mirrored velocity of a wall
+/// particle at depth `d_w` scales a fluid particle's velocity difference to it.
+#[inline]
+pub fn no_slip_factor(depth: f64, gap: f64) -> f64 {
+    if gap > 0.0 {
+        1.0 + (depth / gap).min(MIRROR_CAP)
+    } else {
+        1.0 + MIRROR_CAP
+    }
+}
+
+/// Strain-rate tensor `D = (grad u + grad u^T)/2` of every fluid particle
+/// (indexed from 0 = first fluid) for the fluid velocity field `vel`
+/// (fluid-indexed); wall particles carry the mirrored no-slip velocity.
 ///
 /// `corrected`: the velocity gradient is multiplied by the inverse of the
 /// first-order corrective matrix `C_i = sum x_ij x_ij^T w / r^2` (Khayyer &
@@ -36,17 +81,18 @@ use crate::particles::Particles;
 /// there sees only the slower particles below a surface particle and reports
 /// the shear of the layer beneath: on an inclined film it flagged the whole
 /// plug as yielded. Falls back to the plain sum where `C_i` is near-singular.
-pub fn shear_rates<const D: usize>(
+pub fn strain_rates<const D: usize>(
     k: &Kernel,
     p: &Particles<D>,
     nbr: &NeighborList,
     vel: &[SVector<f64, D>],
+    gaps: &[f64],
     corrected: bool,
-    out: &mut Vec<f64>,
+    out: &mut Vec<SMatrix<f64, D, D>>,
 ) {
     let fs = p.fluid_start();
     let nf = p.n_fluid();
-    out.resize(nf, 0.0);
+    out.resize(nf, SMatrix::zeros());
     let coef = k.gradient_coefficient();
     par::fill(out, |f| {
         let i = fs + f;
@@ -62,7 +108,11 @@ pub fn shear_rates<const D: usize>(
             if w == 0.0 {
                 continue;
             }
-            let du = if j >= fs { vel[j - fs] - ui } else { -ui };
+            let du = if j >= fs {
+                vel[j - fs] - ui
+            } else {
+                -ui * no_slip_factor(p.depth[j], gaps[f])
+            };
             g += du * d.transpose() * (w / r2);
             if corrected {
                 c += d * d.transpose() * (w / r2);
@@ -78,18 +128,27 @@ pub fn shear_rates<const D: usize>(
                 }
             }
         }
-        let dmat = (g + g.transpose()) * 0.5;
-        (2.0 * dmat.norm_squared()).sqrt()
+        (g + g.transpose()) * 0.5
     });
 }
 
-/// Shepard-smoothed shear rate over fluid neighbours within re_n (reduces the
-/// particle noise that keeps a plug above the yield threshold, physics.md 5).
+/// Equivalent shear rate `gdot = sqrt(2 D:D)` of a strain-rate tensor.
+#[inline]
+pub fn equivalent_rate<const D: usize>(d: &SMatrix<f64, D, D>) -> f64 {
+    (2.0 * d.norm_squared()).sqrt()
+}
+
+/// Equivalent shear rate of the Shepard-smoothed strain-rate tensor over the
+/// fluid neighbours within re_n. The tensor is averaged before its norm is
+/// taken, so particle-scale fluctuations of the velocity cancel instead of
+/// adding up: averaging the magnitude (tried first) kept a film's plug, sheared
+/// at a tenth of pi_c on average, above the yield threshold everywhere
+/// (physics.md 5: the noise that keeps a plug yielded).
 pub fn smooth<const D: usize>(
     k: &Kernel,
     p: &Particles<D>,
     nbr: &NeighborList,
-    raw: &[f64],
+    raw: &[SMatrix<f64, D, D>],
     out: &mut Vec<f64>,
 ) {
     let fs = p.fluid_start();
@@ -104,10 +163,10 @@ pub fn smooth<const D: usize>(
                 continue;
             }
             let w = weight_sq((p.pos[j] - p.pos[i]).norm_squared(), k.re_n);
-            num += w * raw[j - fs];
+            num += raw[j - fs] * w;
             den += w;
         }
-        num / den
+        equivalent_rate(&(num / den))
     });
 }
 
@@ -119,6 +178,7 @@ pub fn implicit_predict<const D: usize>(
     p: &Particles<D>,
     nbr: &NeighborList,
     eta: &[f64],
+    gaps: &[f64],
     density: f64,
     dt: f64,
     gravity: &SVector<f64, D>,
@@ -143,7 +203,7 @@ pub fn implicit_predict<const D: usize>(
                 let (a, b) = (eta[f], eta[j - fs]);
                 2.0 * a * b / (a + b)
             } else {
-                eta[f]
+                eta[f] * no_slip_factor(p.depth[j], gaps[f])
             };
             let v = c * eta_ij * w;
             diag += v;
