@@ -40,6 +40,7 @@ fn validate_quick_passes_and_writes_the_report() {
         "bingham-poiseuille",
         "slump-arrest",
         "lflow-convergence",
+        "lflow-timestep",
     ] {
         assert!(
             rows.iter()

@@ -12,7 +12,7 @@ use crate::validate::{self, report, Row};
 #[derive(Args, Debug, Clone, Default)]
 pub struct ValidateArgs {
     /// Cases to run (default: all): hydrostatic, dam-break, bingham-poiseuille,
-    /// slump-arrest, lflow-convergence
+    /// slump-arrest, lflow-convergence, lflow-timestep
     pub cases: Vec<String>,
     /// Coarse resolutions only, with the thresholds of that resolution (what the tests run)
     #[arg(long)]
@@ -194,7 +194,7 @@ pub fn work_precision(path: &Path, rows: &[Row], quick: bool) -> Result<(), Stri
             continue;
         }
         let label = match (&r.model, r.beta) {
-            (Some(m), Some(b)) if r.case != "lflow-convergence" => {
+            (Some(m), Some(b)) if !r.case.starts_with("lflow") => {
                 format!("{} ({m}, beta {b})", r.case)
             }
             (Some(m), None) => format!("{} ({m})", r.case),

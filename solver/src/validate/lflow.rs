@@ -110,10 +110,70 @@ pub fn run_with(
 }
 
 pub fn one(l0: f64, t_end: f64) -> Result<Row, String> {
+    one_with("lflow-convergence", l0, t_end, None)
+}
+
+/// Cap of the time step (s) of the time-step study, coarse to fine; the last is
+/// the reference. Full: at the built-in spacing; quick: at 24 mm.
+pub const TIME_STEPS: &[f64] = &[2e-3, 1e-3, 5e-4];
+pub const QUICK_TIME_STEPS: &[f64] = &[2e-3, 1e-3];
+
+/// `lflow-timestep`: the same L-flow case at several `max_dt` (the Courant
+/// number stays 0.2), each against the smallest. The spacing study above runs
+/// at the scene's `max_dt`, so it is only as converged as this one shows.
+pub fn run_timestep(quick: bool, emit: &mut dyn FnMut(Row)) -> Result<(), String> {
+    let l0 = if quick {
+        0.024
+    } else {
+        Scene::builtin("lflow")
+            .ok_or("no built-in scene")?
+            .particle_spacing
+    };
+    let (steps, t_end) = if quick {
+        (QUICK_TIME_STEPS, QUICK_END_TIME)
+    } else {
+        (TIME_STEPS, END_TIME)
+    };
+    let mut rows = Vec::new();
+    for &dt in steps {
+        rows.push(one_with("lflow-timestep", l0, t_end, Some(dt))?);
+    }
+    let n = rows.len();
+    let reference = rows[n - 1].get("l_flow_m").unwrap_or(f64::NAN);
+    let errors: Vec<f64> = rows
+        .iter()
+        .map(|r| (r.get("l_flow_m").unwrap_or(f64::NAN) - reference).abs() / reference)
+        .collect();
+    let falls = errors[..n - 1].windows(2).all(|w| w[1] < w[0]);
+    for (k, mut r) in rows.into_iter().enumerate() {
+        if k + 1 == n {
+            r.note = "reference (smallest max_dt)".into();
+        } else if quick {
+            r.judge(errors[k], QUICK_THRESHOLD);
+            r.note = "quick bound against max_dt = 1e-3 s".into();
+        } else {
+            r.error = Some(errors[k]);
+            if k + 2 == n && n >= 3 {
+                r.passed = Some(falls);
+                r.note = "passes if the error falls with the time step".into();
+            } else {
+                r.note = "against the smallest max_dt".into();
+            }
+        }
+        emit(r);
+    }
+    Ok(())
+}
+
+fn one_with(case: &str, l0: f64, t_end: f64, max_dt: Option<f64>) -> Result<Row, String> {
     let mut scene = Scene::builtin("lflow").ok_or("no built-in scene")?;
     scene.particle_spacing = l0;
     scene.time.end_time = t_end;
-    let mut row = Row::new("lflow-convergence", &scene);
+    if let Some(dt) = max_dt {
+        scene.time.max_dt = dt;
+    }
+    let mut row = Row::new(case, &scene);
+    row.put("max_dt_s", scene.time.max_dt);
     row.beta = Some(scene.material.beta);
     row.model = Some("bingham".into());
     let mut meter = Meter::start();

@@ -30,6 +30,7 @@ pub const CASES: &[&str] = &[
     "bingham-poiseuille",
     "slump-arrest",
     "lflow-convergence",
+    "lflow-timestep",
 ];
 
 /// One case at one resolution (one object of `validation.json`).
@@ -162,6 +163,9 @@ pub fn run(opts: &Options) -> Result<Vec<Row>, String> {
     }
     if selected("lflow-convergence") {
         lflow::run(opts.quick, opts.lflow_3mm, &mut emit)?;
+    }
+    if selected("lflow-timestep") {
+        lflow::run_timestep(opts.quick, &mut emit)?;
     }
     Ok(rows)
 }

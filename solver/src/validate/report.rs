@@ -83,6 +83,29 @@ fn extras(r: &Row) -> String {
                 None => out.push("stop rule did not fire".into()),
             }
         }
+        "bingham-poiseuille" => {
+            if let (Some(u), Some(t)) = (f("plug_speed_m_s"), f("plug_speed_theory_m_s")) {
+                out.push(format!("plug speed {u:.4} / {t:.4} m/s"));
+            }
+            if let (Some(y), Some(t)) = (f("plug_thickness_m"), f("plug_thickness_theory_m")) {
+                out.push(format!("plug {:.1} / {:.1} mm", 1000.0 * y, 1000.0 * t));
+            }
+            if let (Some(v), Some(c)) = (f("peak_speed_m_s"), f("creep_bound_m_s")) {
+                out.push(format!(
+                    "at rest: peak {:.1} mm/s, bi-viscous creep bound {:.1} mm/s",
+                    1000.0 * v,
+                    1000.0 * c
+                ));
+            }
+        }
+        "lflow-timestep" => {
+            if let Some(d) = f("max_dt_s") {
+                out.push(format!("max_dt {d:.0e} s"));
+            }
+            if let Some(l) = f("l_flow_m") {
+                out.push(format!("L-flow {l:.3} m"));
+            }
+        }
         "lflow-convergence" => {
             if let Some(l) = f("l_flow_m") {
                 out.push(format!("L-flow {l:.3} m"));
