@@ -220,8 +220,8 @@ impl IcBlock {
                 let jl = j - lo;
                 let (js, je) = (self.ptr[jl] as usize, self.ptr[jl + 1] as usize);
                 let mut sum = 0.0;
-                for q in js..je {
-                    sum += self.work[self.col[q] as usize] * self.val[q];
+                for (c, v) in self.col[js..je].iter().zip(&self.val[js..je]) {
+                    sum += self.work[*c as usize] * v;
                 }
                 let l = (a.val[k] - sum) / self.diag[jl];
                 self.work[jl] = l;
@@ -249,8 +249,8 @@ impl IcBlock {
         for i in 0..zb.len() {
             let (s, e) = (self.ptr[i] as usize, self.ptr[i + 1] as usize);
             let mut acc = rb[i];
-            for k in s..e {
-                acc -= self.val[k] * zb[self.col[k] as usize];
+            for (v, c) in self.val[s..e].iter().zip(&self.col[s..e]) {
+                acc -= v * zb[*c as usize];
             }
             zb[i] = acc / self.diag[i];
         }
@@ -258,8 +258,8 @@ impl IcBlock {
             let zi = zb[i] / self.diag[i];
             zb[i] = zi;
             let (s, e) = (self.ptr[i] as usize, self.ptr[i + 1] as usize);
-            for k in s..e {
-                zb[self.col[k] as usize] -= self.val[k] * zi;
+            for (v, c) in self.val[s..e].iter().zip(&self.col[s..e]) {
+                zb[*c as usize] -= v * zi;
             }
         }
     }

@@ -180,7 +180,7 @@ impl<const D: usize> Solver<D> {
             phase_times: PhaseTimes::default(),
         };
         solver.open_due_gates();
-        solver.prepare_neighbors(0.0);
+        solver.prepare_neighbors(0.0, None);
         solver.measure_shear_rates();
         solver.update_rheology_fields();
         solver.observe();
@@ -237,8 +237,20 @@ impl<const D: usize> Solver<D> {
         if let Some(dt) = self.time_ctl.dt {
             return dt;
         }
+        self.natural_dt_for(self.fluid_vmax())
+    }
+
+    /// Largest fluid speed.
+    fn fluid_vmax(&self) -> f64 {
         let fs = self.p.fluid_start();
-        let vmax = par::max(self.p.n_fluid(), |f| self.p.vel[fs + f].norm());
+        par::max(self.p.n_fluid(), |f| self.p.vel[fs + f].norm())
+    }
+
+    /// `natural_dt` for a known largest fluid speed `vmax`.
+    fn natural_dt_for(&self, vmax: f64) -> f64 {
+        if let Some(dt) = self.time_ctl.dt {
+            return dt;
+        }
         let inflow = self
             .inlet
             .as_ref()
@@ -296,7 +308,9 @@ impl<const D: usize> Solver<D> {
     }
 
     /// Remove escaped fluid, sort by cell and build the neighbour list at the current positions.
-    fn prepare_neighbors(&mut self, dt: f64) {
+    /// `vmax`: the largest fluid speed when known (any bound >= the speed of the
+    /// particles that remain; it only widens the search skin).
+    fn prepare_neighbors(&mut self, dt: f64, vmax: Option<f64>) {
         let fs = self.p.fluid_start();
         let grid = &self.grid;
         let outside: Vec<bool> = self.p.pos[fs..]
@@ -323,8 +337,7 @@ impl<const D: usize> Solver<D> {
         let (perm, fluid) = sort_by_cell(&self.grid, &self.p.pos[fs..], fs);
         self.p.permute_fluid(&perm);
         self.cells.fluid = fluid;
-        let fs = self.p.fluid_start();
-        let vmax = par::max(self.p.n_fluid(), |f| self.p.vel[fs + f].norm());
+        let vmax = vmax.unwrap_or_else(|| self.fluid_vmax());
         let l0 = self.kernel.l0;
         let skin = (0.5 * l0).max(2.0 * dt * (vmax + self.gravity.norm() * dt));
         let cutoff = (self.kernel.re_n.max(self.kernel.re_l) + skin).min(self.grid.cell);
@@ -375,7 +388,9 @@ impl<const D: usize> Solver<D> {
     pub fn step(&mut self, limit: f64) -> Result<(), SimError> {
         let t0 = std::time::Instant::now();
         self.open_due_gates();
-        let natural = self.natural_dt();
+        // one speed scan serves the time step and the neighbour skin
+        let vmax = self.fluid_vmax();
+        let natural = self.natural_dt_for(vmax);
         let dt = natural.min(limit);
         if dt.is_nan() || dt <= 0.0 || !dt.is_finite() {
             return Err(SimError::Diverged {
@@ -383,7 +398,7 @@ impl<const D: usize> Solver<D> {
                 reason: format!("time step is {dt}"),
             });
         }
-        self.prepare_neighbors(dt);
+        self.prepare_neighbors(dt, Some(vmax));
         let t1 = std::time::Instant::now();
 
         let fs = self.p.fluid_start();
@@ -760,7 +775,7 @@ impl<const D: usize> Solver<D> {
         self.material = st.material.clone();
         self.obs = st.obs;
         self.walls_sorted = false;
-        self.prepare_neighbors(0.0);
+        self.prepare_neighbors(0.0, None);
         self.measure_shear_rates();
         self.update_rheology_fields();
         Ok(st.material)
