@@ -15,47 +15,63 @@ use rayon::prelude::*;
 use crate::multigrid::Multigrid;
 use crate::par;
 
-/// One chunk's rows while a matrix is assembled in parallel.
+/// The rows `c CHUNK .. (c+1) CHUNK` of a matrix: local row pointers and entries.
 #[derive(Debug, Clone, Default)]
 struct ChunkRows {
-    diag: Vec<f64>,
-    len: Vec<u32>,
+    /// `ptr[r]..ptr[r+1]` are local row r's entries.
+    ptr: Vec<u32>,
     col: Vec<u32>,
     val: Vec<f64>,
+    /// Assembly scratch of one row.
     entries: Vec<(u32, f64)>,
 }
 
 /// Square sparse matrix: `diag[i] x_i + sum_k val[k] x_col[k]` over row i's entries.
+///
+/// The off-diagonal entries are stored per chunk of `par::CHUNK` rows, exactly as
+/// the parallel assembly produces them: no concatenation pass and no second copy
+/// of the matrix (issue 7: memory per particle and a memmove per assembly).
 #[derive(Debug, Clone, Default)]
 pub struct Csr {
     pub diag: Vec<f64>,
-    pub row_ptr: Vec<u32>,
-    pub col: Vec<u32>,
-    pub val: Vec<f64>,
-    /// Assembly scratch, kept so that re-assembling allocates nothing.
     parts: Vec<ChunkRows>,
 }
 
-/// Appends row `i` (diagonal returned by `row`, entries sorted by column) to `out`.
+/// Appends row `i` (diagonal into `diag`, entries sorted by column) to `out`.
 #[inline]
-fn push_row<F>(i: usize, row: &F, out: &mut ChunkRows)
+fn push_row<F>(i: usize, row: &F, out: &mut ChunkRows, diag: &mut f64)
 where
     F: Fn(usize, &mut Vec<(u32, f64)>) -> f64,
 {
     out.entries.clear();
-    out.diag.push(row(i, &mut out.entries));
+    *diag = row(i, &mut out.entries);
     // sorted columns: the incomplete Cholesky factor needs them
     out.entries.sort_unstable_by_key(|e| e.0);
-    out.len.push(out.entries.len() as u32);
     for &(c, v) in &out.entries {
         out.col.push(c);
         out.val.push(v);
     }
+    out.ptr.push(out.col.len() as u32);
 }
 
 impl Csr {
     pub fn rows(&self) -> usize {
         self.diag.len()
+    }
+
+    /// Off-diagonal entries of row i: (columns ascending, values).
+    #[inline]
+    pub fn row(&self, i: usize) -> (&[u32], &[f64]) {
+        let part = &self.parts[i / par::CHUNK];
+        let r = i % par::CHUNK;
+        let (a, b) = (part.ptr[r] as usize, part.ptr[r + 1] as usize);
+        (&part.col[a..b], &part.val[a..b])
+    }
+
+    /// Number of stored off-diagonal entries.
+    pub fn off_diagonal_len(&self) -> usize {
+        let n_chunks = self.rows().div_ceil(par::CHUNK);
+        self.parts[..n_chunks].iter().map(|p| p.col.len()).sum()
     }
 
     /// Assemble `n` rows; `row(i, entries)` pushes the off-diagonal `(col, value)`
@@ -76,44 +92,34 @@ impl Csr {
         F: Fn(usize, &mut Vec<(u32, f64)>) -> f64 + Sync,
     {
         let n_chunks = n.div_ceil(par::CHUNK);
-        if self.parts.len() < n_chunks.max(1) {
-            self.parts.resize_with(n_chunks.max(1), Default::default);
+        if self.parts.len() < n_chunks {
+            self.parts.resize_with(n_chunks, Default::default);
         }
-        let build = |ch: usize, part: &mut ChunkRows| {
-            part.diag.clear();
-            part.len.clear();
+        self.diag.resize(n, 0.0);
+        let build = |ch: usize, part: &mut ChunkRows, diag: &mut [f64]| {
+            part.ptr.clear();
+            part.ptr.push(0);
             part.col.clear();
             part.val.clear();
             let lo = ch * par::CHUNK;
-            let hi = (lo + par::CHUNK).min(n);
-            for i in lo..hi {
-                push_row(i, &row, part);
+            for (k, d) in diag.iter_mut().enumerate() {
+                push_row(lo + k, &row, part, d);
             }
         };
         if n < par::SERIAL_BELOW {
-            for (ch, part) in self.parts[..n_chunks].iter_mut().enumerate() {
-                build(ch, part);
+            for (ch, (part, diag)) in self.parts[..n_chunks]
+                .iter_mut()
+                .zip(self.diag.chunks_mut(par::CHUNK))
+                .enumerate()
+            {
+                build(ch, part, diag);
             }
         } else {
             self.parts[..n_chunks]
                 .par_iter_mut()
+                .zip(self.diag.par_chunks_mut(par::CHUNK))
                 .enumerate()
-                .for_each(|(ch, part)| build(ch, part));
-        }
-        self.diag.clear();
-        self.row_ptr.clear();
-        self.col.clear();
-        self.val.clear();
-        self.row_ptr.push(0);
-        let mut last = 0u32;
-        for part in &self.parts[..n_chunks] {
-            self.diag.extend_from_slice(&part.diag);
-            for &c in &part.len {
-                last += c;
-                self.row_ptr.push(last);
-            }
-            self.col.extend_from_slice(&part.col);
-            self.val.extend_from_slice(&part.val);
+                .for_each(|(ch, (part, diag))| build(ch, part, diag));
         }
     }
 
@@ -125,9 +131,9 @@ impl Csr {
 
     #[inline]
     fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
-        let (a, b) = (self.row_ptr[i] as usize, self.row_ptr[i + 1] as usize);
+        let (cols, vals) = self.row(i);
         let mut s = self.diag[i] * x[i];
-        for (v, c) in self.val[a..b].iter().zip(&self.col[a..b]) {
+        for (v, c) in vals.iter().zip(cols) {
             s += v * x[*c as usize];
         }
         s
@@ -206,11 +212,11 @@ impl IcBlock {
         self.work.clear();
         self.work.resize(m, 0.0);
         for i in lo..hi {
-            let (s, e) = (a.row_ptr[i] as usize, a.row_ptr[i + 1] as usize);
+            let (cols, vals) = a.row(i);
             let start = self.col.len();
             let mut sq = 0.0;
-            for k in s..e {
-                let j = a.col[k] as usize;
+            for (&j, &aij) in cols.iter().zip(vals) {
+                let j = j as usize;
                 if j < lo {
                     continue;
                 }
@@ -223,7 +229,7 @@ impl IcBlock {
                 for (c, v) in self.col[js..je].iter().zip(&self.val[js..je]) {
                     sum += self.work[*c as usize] * v;
                 }
-                let l = (a.val[k] - sum) / self.diag[jl];
+                let l = (aij - sum) / self.diag[jl];
                 self.work[jl] = l;
                 self.col.push(jl as u32);
                 self.val.push(l);

@@ -49,8 +49,9 @@ impl DenseCholesky {
         self.l.resize(n * n, 0.0);
         for i in 0..n {
             self.l[i * n + i] = a.diag[i];
-            for k in a.row_ptr[i] as usize..a.row_ptr[i + 1] as usize {
-                self.l[i * n + a.col[k] as usize] = a.val[k];
+            let (cols, vals) = a.row(i);
+            for (&c, &v) in cols.iter().zip(vals) {
+                self.l[i * n + c as usize] = v;
             }
         }
         for j in 0..n {
@@ -119,41 +120,41 @@ impl Aggregation {
         let n = a.rows();
         self.of.clear();
         self.of.resize(n, NONE);
-        let strong_min = |i: usize| -> f64 {
-            let (s, e) = (a.row_ptr[i] as usize, a.row_ptr[i + 1] as usize);
-            THETA * a.val[s..e].iter().fold(0.0f64, |m, v| m.max(v.abs()))
-        };
+        let strong_min = |vals: &[f64]| -> f64 { THETA * vals.iter().fold(0.0f64, |m, v| m.max(v.abs())) };
         let mut count = 0u32;
         // pass 1: seeds whose strong neighbourhood is entirely free
         for i in 0..n {
-            let (s, e) = (a.row_ptr[i] as usize, a.row_ptr[i + 1] as usize);
-            if self.of[i] != NONE || s == e {
+            let (cols, vals) = a.row(i);
+            if self.of[i] != NONE || cols.is_empty() {
                 continue;
             }
-            let th = strong_min(i);
-            let free = (s..e).all(|k| a.val[k].abs() < th || self.of[a.col[k] as usize] == NONE);
+            let th = strong_min(vals);
+            let free = cols
+                .iter()
+                .zip(vals)
+                .all(|(&c, v)| v.abs() < th || self.of[c as usize] == NONE);
             if !free {
                 continue;
             }
             self.of[i] = count;
-            for k in s..e {
-                if a.val[k].abs() >= th {
-                    self.of[a.col[k] as usize] = count;
+            for (&c, v) in cols.iter().zip(vals) {
+                if v.abs() >= th {
+                    self.of[c as usize] = count;
                 }
             }
             count += 1;
         }
         // pass 2: left-over rows join their strongest aggregated neighbour
         for i in 0..n {
-            let (s, e) = (a.row_ptr[i] as usize, a.row_ptr[i + 1] as usize);
-            if self.of[i] != NONE || s == e {
+            let (cols, vals) = a.row(i);
+            if self.of[i] != NONE || cols.is_empty() {
                 continue;
             }
             let mut best = (0.0, NONE);
-            for k in s..e {
-                let g = self.of[a.col[k] as usize];
-                if g != NONE && a.val[k].abs() > best.0 {
-                    best = (a.val[k].abs(), g);
+            for (&c, v) in cols.iter().zip(vals) {
+                let g = self.of[c as usize];
+                if g != NONE && v.abs() > best.0 {
+                    best = (v.abs(), g);
                 }
             }
             if best.1 == NONE {
@@ -197,14 +198,15 @@ impl Aggregation {
         out.assemble_into(nc, |c, entries| {
             for &i in self.members(c) {
                 let i = i as usize;
-                for k in a.row_ptr[i] as usize..a.row_ptr[i + 1] as usize {
-                    let g = self.of[a.col[k] as usize];
+                let (cols, vals) = a.row(i);
+                for (&c, &v) in cols.iter().zip(vals) {
+                    let g = self.of[c as usize];
                     if g != NONE {
-                        entries.push((g, a.val[k]));
+                        entries.push((g, v));
                     }
                 }
             }
-            entries.sort_unstable_by(|x, y| x.0.cmp(&y.0));
+            entries.sort_unstable_by_key(|e| e.0);
             // merge duplicates; the own aggregate goes to the diagonal
             let mut diag: f64 = self.members(c).iter().map(|&i| a.diag[i as usize]).sum();
             let mut w = 0;
