@@ -120,7 +120,8 @@ impl Aggregation {
         let n = a.rows();
         self.of.clear();
         self.of.resize(n, NONE);
-        let strong_min = |vals: &[f64]| -> f64 { THETA * vals.iter().fold(0.0f64, |m, v| m.max(v.abs())) };
+        let strong_min =
+            |vals: &[f64]| -> f64 { THETA * vals.iter().fold(0.0f64, |m, v| m.max(v.abs())) };
         let mut count = 0u32;
         // pass 1: seeds whose strong neighbourhood is entirely free
         for i in 0..n {
