@@ -30,6 +30,7 @@ pub const VR_UNYIELDED_FRACTION: u32 = 10;
 pub const VR_FRONT_VELOCITY: u32 = 11;
 pub const VR_PARTICLE_COUNT: u32 = 12;
 pub const VR_STOPPED: u32 = 13;
+pub const VR_SPREAD_DIAMETER: u32 = 14;
 
 const fn input(
     name: &'static str,
@@ -137,7 +138,7 @@ pub static VARIABLES: &[Variable] = &[
         Variability::Fixed,
         Start::String(DEFAULT_SCENE),
         None,
-        "Built-in scene (lflow, dam-break, hydrostatic, slump, channel-pour) or path to a scene TOML file (relative paths are looked up in the FMU's resources first)",
+        "Built-in scene (lflow, dam-break, hydrostatic, slump, channel-pour, lflow-3d, slump-flow, formwork-pour) or path to a scene TOML file (relative paths are looked up in the FMU's resources first)",
     ),
     param(
         "mcap_path",
@@ -177,6 +178,13 @@ pub static VARIABLES: &[Variable] = &[
         VarType::Boolean,
         None,
         "The seed's stop rule has fired (at least 90 % of the concrete unyielded after the flow started)",
+    ),
+    output(
+        "spread_diameter",
+        VR_SPREAD_DIAMETER,
+        VarType::Real,
+        Some("m"),
+        "Slump-flow spread: twice the mean over 16 sectors of the radial extent of the main body about the scene's observe.spread_center (scene slump-flow); 0 for a scene without a spread centre",
     ),
 ];
 
@@ -427,6 +435,11 @@ impl Model for ConcreteMps {
             VR_POURED_VOLUME => o.poured_volume_m3,
             VR_UNYIELDED_FRACTION => o.unyielded_fraction,
             VR_FRONT_VELOCITY => o.front_velocity_m_s,
+            VR_SPREAD_DIAMETER => self
+                .running
+                .as_ref()
+                .and_then(|r| r.sim.spread_diameter())
+                .unwrap_or(0.0),
             vr => match self.values.real(vr) {
                 Some(x) => x,
                 None => return Err(format!("no Real value for `{}`", var.name)),

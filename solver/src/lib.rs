@@ -38,6 +38,7 @@ pub mod scene;
 pub mod setup;
 pub mod simulation;
 pub mod solver;
+pub mod spread;
 pub mod validate;
 pub mod viscosity;
 

@@ -14,7 +14,7 @@ use nalgebra::SVector;
 
 use crate::error::SceneError;
 use crate::particles::{Particles, NO_GATE};
-use crate::scene::{Scene, Solid};
+use crate::scene::{FluidShape, Scene, Solid};
 
 /// What `build` returns.
 #[derive(Debug, Clone)]
@@ -75,6 +75,25 @@ fn in_solid<const D: usize>(x: &SVector<f64, D>, s: &Solid, l0: f64) -> bool {
             dist_to_segment(x, &to_vec::<D>(a), &to_vec::<D>(b)) <= radius.max(0.5 * l0)
         }
     }
+}
+
+/// Strictly inside a fluid cylinder or frustum: the projection on the axis
+/// falls between the end points and the distance from the axis is below the
+/// radius there (linear between `radius_a` and `radius_b`).
+fn in_fluid_shape<const D: usize>(x: &SVector<f64, D>, f: &FluidShape) -> bool {
+    let (a, b, ra, rb) = f.axis();
+    let (a, b) = (to_vec::<D>(a), to_vec::<D>(b));
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    if len2 <= 0.0 {
+        return false;
+    }
+    let t = (x - a).dot(&ab) / len2;
+    if t <= 0.0 || t >= 1.0 {
+        return false;
+    }
+    let r = ra + (rb - ra) * t;
+    (x - (a + ab * t)).norm() < r
 }
 
 /// A regular lattice of points `(i + 0.5) l0` covering a box.
@@ -188,17 +207,12 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
         ));
     }
 
-    // Walls-only bounding box: fluid cannot leave it through the flood fill.
-    let walls_only = Scene {
-        gates: Vec::new(),
-        fluid: Vec::new(),
-        inlet: None,
-        ..scene.clone()
-    };
+    // Walls-only bounding box, open upward (see `scene::walls_box`): fluid
+    // cannot leave it through the flood fill.
     let (wlo, whi) = if scene.walls.is_empty() {
         (lo.clone(), hi.clone())
     } else {
-        crate::scene::validate_bounds(&walls_only)
+        crate::scene::walls_box(scene)
     };
 
     let mut flags = vec![0u8; lat.len];
@@ -222,6 +236,7 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
             .fluid
             .iter()
             .any(|b| (0..D).all(|k| x[k] > b.min[k] && x[k] < b.max[k]))
+            || scene.fluid_shapes.iter().any(|f| in_fluid_shape(&x, f))
         {
             *f |= FLUID;
         }

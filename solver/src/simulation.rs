@@ -326,6 +326,17 @@ impl Simulation {
             .collect()
     }
 
+    /// Spread diameter (m) of the main body about the scene's
+    /// `observe.spread_center` (the slump-flow measure of [`crate::spread`]);
+    /// None when the scene sets no spread centre.
+    pub fn spread_diameter(&self) -> Option<f64> {
+        let c = self.scene.observe.spread_center.as_ref()?;
+        let mut ps = Vec::new();
+        self.fill_fluid_particles(&mut ps);
+        let pts: Vec<[f64; 3]> = ps.iter().map(|p| p.position).collect();
+        crate::spread::spread_diameter(&pts, c, self.scene.up_axis(), self.scene.particle_spacing)
+    }
+
     /// Wall-clock split of the last step's phases (for benchmarks).
     pub fn phase_times(&self) -> crate::solver::PhaseTimes {
         dispatch!(self, s => s.phase_times)

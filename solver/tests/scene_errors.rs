@@ -59,7 +59,8 @@ fn physically_impossible_values_name_their_field() {
         ("gravity = [0.0, -9.81]", "gravity = [0.0]", "gravity"),
         ("end_time = 10.0", "end_time = -1.0", "time.end_time"),
         ("courant = 0.2", "courant = 5.0", "time.courant"),
-        ("max = [0.1, 0.3]", "max = [0.1, 0.9]", "fluid[0]"),
+        // Beyond the walls across the flow (above them is open: see scene::walls_box).
+        ("max = [0.1, 0.3]", "max = [1.5, 0.3]", "fluid[0]"),
         ("origin = 0.1 ", "origin = nan ", "observe.origin"),
         ("min = [0.1, 0.15]", "min = [0.2, 0.15]", "walls[3].max"),
     ];
@@ -92,6 +93,92 @@ fn syntax_and_type_errors_give_line_and_field() {
         let r = Scene::from_toml_str(&text[..cut]);
         assert!(r.is_err(), "truncated at {cut} bytes must be refused");
     }
+}
+
+fn slump_flow_with(from: &str, to: &str) -> Result<Scene, SceneError> {
+    let text = builtin_text("slump-flow").unwrap();
+    assert!(
+        text.contains(from),
+        "fixture text `{from}` not in slump-flow.toml"
+    );
+    Scene::from_toml_str(&text.replacen(from, to, 1))
+}
+
+/// The 3D fields: fluid frustums, the spread measure, cylinders.
+#[test]
+fn three_d_fields_name_their_field() {
+    let cases = [
+        (
+            "radius_a = 0.1",
+            "radius_a = -0.1",
+            "fluid_shapes[0].radius_a",
+        ),
+        (
+            "radius_a = 0.1\nradius_b = 0.05",
+            "radius_a = 0.0\nradius_b = 0.0",
+            "fluid_shapes[0].radius_b",
+        ),
+        (
+            "radius_b = 0.05",
+            "radius_b = nan",
+            "fluid_shapes[0].radius_b",
+        ),
+        (
+            "b = [0.0, 0.0, 0.3]",
+            "b = [0.0, 0.0, 0.0]",
+            "fluid_shapes[0].b",
+        ),
+        ("b = [0.0, 0.0, 0.3]", "b = [0.0, 0.3]", "fluid_shapes[0].b"),
+        (
+            "radius_a = 0.1\nradius_b = 0.05",
+            "radius_a = 0.004\nradius_b = 0.004",
+            "fluid_shapes[0]",
+        ),
+        (
+            "b = [0.0, 0.0, 0.3]",
+            "b = [0.9, 0.0, 0.3]",
+            "fluid_shapes[0]",
+        ),
+        (
+            "spread_center = [0.0, 0.0, 0.0]",
+            "spread_center = [0.0, 0.0]",
+            "observe.spread_center",
+        ),
+        (
+            "spread_arrival_diameters = [0.5]",
+            "spread_arrival_diameters = [-0.5]",
+            "observe.spread_arrival_diameters[0]",
+        ),
+        (
+            "spread_center = [0.0, 0.0, 0.0]",
+            "",
+            "observe.spread_arrival_diameters",
+        ),
+        ("dimension = 3", "dimension = 2", "gravity"),
+    ];
+    for (from, to, field) in cases {
+        let err = slump_flow_with(from, to).expect_err(to);
+        let msg = err.to_string();
+        assert_eq!(field_of(err), field, "for `{to}`: {msg}");
+        assert!(msg.contains(field), "message must name the field: {msg}");
+    }
+    // An unknown shape or a misspelt key is a parse error naming it.
+    let msg = slump_flow_with("shape = \"frustum\"", "shape = \"cone\"")
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("cone"), "{msg}");
+    let msg = slump_flow_with("radius_b = 0.05", "radius_top = 0.05")
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("radius_top"), "{msg}");
+    // A cylinder bar of zero length, and a cylinder wall in 2D.
+    let text = builtin_text("formwork-pour").unwrap().replacen(
+        "b = [0.31, 0.11, 0.6]",
+        "b = [0.31, 0.11, 0.0]",
+        1,
+    );
+    let err = Scene::from_toml_str(&text).unwrap_err();
+    assert_eq!(field_of(err), "walls[5].b");
 }
 
 #[test]

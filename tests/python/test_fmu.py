@@ -25,7 +25,7 @@ RATE = 2.0e-3  # m3/s, the default scene's pour rate
 
 INPUTS = {"pour_rate": "m3/s", "yield_stress": "Pa", "plastic_viscosity": "Pa.s"}
 PARAMETERS = {"density", "scene", "particle_spacing", "beta", "mcap_path"}
-OUTPUTS = {"flow_distance", "poured_volume", "unyielded_fraction", "front_velocity", "particle_count", "stopped"}
+OUTPUTS = {"flow_distance", "poured_volume", "unyielded_fraction", "front_velocity", "particle_count", "stopped", "spread_diameter"}
 
 
 @pytest.fixture(scope="session")

@@ -68,7 +68,37 @@ pub struct Summary {
     pub heights: serde_json::Map<String, serde_json::Value>,
     /// Flow distance at 1, 2, 4, 6 s where reached (the seed reports the front at 6 s).
     pub flow_distance_at_s: serde_json::Map<String, serde_json::Value>,
+    /// Scenes with `observe.spread_center` (slump flow): `spread_diameter_m` (final),
+    /// `max_spread_diameter_m`, and `t<mm>_s` per `observe.spread_arrival_diameters`
+    /// (t500_s = T500), measured as in `concrete_mps::spread`.
+    #[serde(flatten)]
+    pub spread: serde_json::Map<String, serde_json::Value>,
     pub nan_detected: bool,
+}
+
+/// The spread entries of summary.json (empty for a scene without a spread centre).
+pub fn spread_map(
+    sim: &Simulation,
+    arrivals: &crate::spread::SpreadArrivals,
+) -> serde_json::Map<String, serde_json::Value> {
+    let mut m = serde_json::Map::new();
+    let Some(d) = sim.spread_diameter() else {
+        return m;
+    };
+    m.insert("spread_diameter_m".into(), d.into());
+    m.insert(
+        "max_spread_diameter_m".into(),
+        arrivals.max_diameter.max(d).into(),
+    );
+    for (target, t) in arrivals.diameters.iter().zip(&arrivals.times) {
+        let key = format!("t{}_s", (target * 1000.0).round() as i64);
+        m.insert(
+            key,
+            t.map(serde_json::Value::from)
+                .unwrap_or(serde_json::Value::Null),
+        );
+    }
+    m
 }
 
 pub fn arrival_map(sim: &Simulation) -> serde_json::Map<String, serde_json::Value> {

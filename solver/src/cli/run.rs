@@ -113,6 +113,7 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
     let t0 = Instant::now();
     let mut failure = None;
     let mut particle_steps = 0.0;
+    let mut spread = crate::spread::SpreadArrivals::new(&scene.observe.spread_arrival_diameters);
     while sim.time() < end - 1e-12 {
         let n_all = (sim.observables().particle_count + sim.wall_particle_count()) as f64;
         if let Err(e) = sim.step() {
@@ -128,6 +129,9 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         if o.time_s >= next_row - 1e-12 {
             series.push(SeriesRow(o));
             next_row += SERIES_DT;
+            if let Some(d) = sim.spread_diameter() {
+                spread.update(o.time_s, d);
+            }
             bar.set_position(((o.time_s / end) * 1000.0) as u64);
             bar.set_message(format!(
                 "{:.2} s  flow {:.3} m  unyielded {:.0} %",
@@ -204,6 +208,7 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         arrivals: output::arrival_map(&sim),
         heights: output::height_map(&sim),
         flow_distance_at_s: at_s,
+        spread: output::spread_map(&sim, &spread),
         nan_detected: nan,
     };
     write_outputs(
@@ -256,7 +261,23 @@ fn write_outputs(
         return Ok(());
     }
     let name = &summary.scene;
-    let walls = sim.wall_positions();
+    // Plots are planar: a 3D run is drawn as its side view (flow axis, up axis).
+    let view = side_view(sim);
+    let walls: Vec<[f64; 3]> = sim.wall_positions().iter().map(|p| view(p)).collect();
+    let frames: Vec<(f64, Vec<ParticleState>)> = frames
+        .iter()
+        .map(|(t, ps)| {
+            let ps = ps
+                .iter()
+                .map(|p| ParticleState {
+                    position: view(&p.position),
+                    ..*p
+                })
+                .collect();
+            (*t, ps)
+        })
+        .collect();
+    let frames = &frames[..];
     let flow: Vec<(f64, f64)> = series
         .iter()
         .map(|r| (r.0.time_s, r.0.flow_distance_m))
@@ -288,6 +309,20 @@ fn write_outputs(
     Ok(())
 }
 
+/// Projection of a position onto the plane of the plots: (x, y) in 2D; in 3D
+/// (flow axis, up axis), the side view.
+fn side_view(sim: &Simulation) -> impl Fn(&[f64; 3]) -> [f64; 3] {
+    let scene = sim.scene();
+    let (d, a, up) = (scene.dimension, scene.observe.axis, scene.up_axis());
+    move |p: &[f64; 3]| {
+        if d == 3 && a != up {
+            [p[a], p[up], 0.0]
+        } else {
+            *p
+        }
+    }
+}
+
 /// Print the short report of a finished run.
 pub fn report(o: &RunOutcome) {
     let s = &o.summary;
@@ -312,7 +347,12 @@ pub fn report(o: &RunOutcome) {
         ),
     }
     println!("flow distance    {:.4} m", s.flow_distance_m);
-    for (k, v) in s.arrivals.iter().chain(s.heights.iter()) {
+    for (k, v) in s
+        .arrivals
+        .iter()
+        .chain(s.heights.iter())
+        .chain(s.spread.iter())
+    {
         println!("{k:<16} {v}");
     }
     println!("escaped          {}", s.escaped_particles);

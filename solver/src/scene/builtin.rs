@@ -16,6 +16,18 @@ pub const BUILTINS: &[(&str, &str)] = &[
         "channel-pour",
         include_str!("../../../examples/scenes/channel-pour.toml"),
     ),
+    (
+        "lflow-3d",
+        include_str!("../../../examples/scenes/lflow-3d.toml"),
+    ),
+    (
+        "slump-flow",
+        include_str!("../../../examples/scenes/slump-flow.toml"),
+    ),
+    (
+        "formwork-pour",
+        include_str!("../../../examples/scenes/formwork-pour.toml"),
+    ),
 ];
 
 /// Names of the built-in scenes.

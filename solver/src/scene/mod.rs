@@ -7,6 +7,7 @@
 mod builtin;
 mod validate;
 pub(crate) use validate::scene_bounds as validate_bounds;
+pub(crate) use validate::walls_box;
 
 pub use builtin::{builtin_names, builtin_text, BUILTINS};
 
@@ -66,6 +67,10 @@ pub struct Scene {
     /// Regions filled with fluid at t = 0.
     #[serde(default)]
     pub fluid: Vec<BoxRegion>,
+    /// Further fluid regions at t = 0 that are not boxes: cylinders and
+    /// frustums (the slump-flow cone's content).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fluid_shapes: Vec<FluidShape>,
     #[serde(default)]
     pub inlet: Option<InletSpec>,
     pub time: TimeControl,
@@ -140,6 +145,59 @@ pub enum Solid {
         b: Vec<f64>,
         radius: f64,
     },
+}
+
+/// A fluid region that is not a box: every lattice point strictly inside is fluid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum FluidShape {
+    /// A cylinder with axis from `a` to `b` and the given radius.
+    Cylinder {
+        a: Vec<f64>,
+        b: Vec<f64>,
+        radius: f64,
+    },
+    /// A frustum (truncated cone) with axis from `a` to `b`: radius `radius_a`
+    /// at `a`, `radius_b` at `b`, linear in between (the slump cone of
+    /// JIS A 1150 / EN 12350-8: 300 mm high, 200 mm and 100 mm diameters).
+    Frustum {
+        a: Vec<f64>,
+        b: Vec<f64>,
+        radius_a: f64,
+        radius_b: f64,
+    },
+}
+
+impl FluidShape {
+    /// Axis end points and the radii at them.
+    pub fn axis(&self) -> (&[f64], &[f64], f64, f64) {
+        match self {
+            FluidShape::Cylinder { a, b, radius } => (a, b, *radius, *radius),
+            FluidShape::Frustum {
+                a,
+                b,
+                radius_a,
+                radius_b,
+            } => (a, b, *radius_a, *radius_b),
+        }
+    }
+
+    /// Exact volume (m3) in 3D: `pi h (ra^2 + ra rb + rb^2) / 3`; in 2D the
+    /// area of the trapezoid `h (ra + rb)` (a cut through the axis).
+    pub fn volume(&self, dimension: usize) -> f64 {
+        let (a, b, ra, rb) = self.axis();
+        let h = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (x - y) * (x - y))
+            .sum::<f64>()
+            .sqrt();
+        if dimension == 3 {
+            std::f64::consts::PI * h * (ra * ra + ra * rb + rb * rb) / 3.0
+        } else {
+            h * (ra + rb)
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -225,6 +283,14 @@ pub struct ObserveSpec {
     /// Initial positions of tracer particles (the nearest fluid particle is followed).
     #[serde(default)]
     pub tracers: Vec<Vec<f64>>,
+    /// A point on the vertical axis of an axisymmetric spread (the slump-flow
+    /// cone's axis): when set, the spread diameter is measured about it (see
+    /// [`crate::spread`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spread_center: Option<Vec<f64>>,
+    /// Spread diameters (m) whose arrival times are reported (slump flow: T500 at 0.5 m).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub spread_arrival_diameters: Vec<f64>,
 }
 
 impl Default for ObserveSpec {
@@ -235,6 +301,8 @@ impl Default for ObserveSpec {
             arrival_distances: Vec::new(),
             height_probes: Vec::new(),
             tracers: Vec::new(),
+            spread_center: None,
+            spread_arrival_diameters: Vec::new(),
         }
     }
 }
@@ -403,6 +471,24 @@ impl Scene {
     /// Re-validate after a change made through the API (e.g. a new spacing).
     pub fn validate(&self) -> Result<(), SceneError> {
         validate::validate(self)
+    }
+
+    /// Index of the "up" axis: the one gravity points most strongly against
+    /// (the last axis when gravity is zero).
+    pub fn up_axis(&self) -> usize {
+        let d = self.dimension;
+        let (k, g) = self
+            .gravity
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(k, g)| (k, *g))
+            .unwrap_or((d.saturating_sub(1), 0.0));
+        if g < 0.0 {
+            k
+        } else {
+            d.saturating_sub(1)
+        }
     }
 
     /// The surface threshold beta_s in force (0.97 in 2D, 0.98 in 3D unless set).

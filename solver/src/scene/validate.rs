@@ -1,6 +1,6 @@
 //! Validation of a parsed scene: every check names the field it refuses.
 
-use super::{BoxRegion, Scene, Solid};
+use super::{FluidShape, Scene, Solid};
 use crate::error::SceneError;
 
 type R = Result<(), SceneError>;
@@ -116,15 +116,41 @@ pub(crate) fn scene_bounds(scene: &Scene) -> (Vec<f64>, Vec<f64>) {
         add(&f.min, 0.0);
         add(&f.max, 0.0);
     }
+    for f in &scene.fluid_shapes {
+        let (a, b, ra, rb) = f.axis();
+        add(a, ra.max(rb));
+        add(b, ra.max(rb));
+    }
     if let Some(inlet) = &scene.inlet {
         add(&inlet.position, inlet.width / 2.0);
     }
     (lo, hi)
 }
 
-fn inside(field: &str, what: &BoxRegion, lo: &[f64], hi: &[f64]) -> R {
+/// The bounding box of the walls, open upward: along the up axis it reaches at
+/// least the top of the fluid and the inlet (concrete on a plate, or in a form
+/// lower than its fill, has nothing above it). The flood fill of `setup` uses
+/// the same box.
+pub(crate) fn walls_box(s: &Scene) -> (Vec<f64>, Vec<f64>) {
+    let walls_only = Scene {
+        gates: Vec::new(),
+        fluid: Vec::new(),
+        fluid_shapes: Vec::new(),
+        inlet: None,
+        ..s.clone()
+    };
+    let (lo, mut hi) = scene_bounds(&walls_only);
+    let (_, all_hi) = scene_bounds(s);
+    let up = s.up_axis();
+    if up < hi.len() {
+        hi[up] = hi[up].max(all_hi[up]);
+    }
+    (lo, hi)
+}
+
+fn inside(field: &str, min: &[f64], max: &[f64], lo: &[f64], hi: &[f64]) -> R {
     for k in 0..lo.len() {
-        if what.min[k] < lo[k] - 1e-12 || what.max[k] > hi[k] + 1e-12 {
+        if min[k] < lo[k] - 1e-12 || max[k] > hi[k] + 1e-12 {
             return Err(SceneError::invalid(
                 field,
                 "fluid lies outside the walls (beyond the bounding box of all walls)",
@@ -208,6 +234,9 @@ pub(super) fn validate(s: &Scene) -> R {
     for (i, b) in s.fluid.iter().enumerate() {
         boxed(&format!("fluid[{i}]"), &b.min, &b.max, d)?;
     }
+    for (i, f) in s.fluid_shapes.iter().enumerate() {
+        fluid_shape(&format!("fluid_shapes[{i}]"), f, d, s.particle_spacing)?;
+    }
     if let Some(inlet) = &s.inlet {
         vector("inlet.position", &inlet.position, d)?;
         vector("inlet.direction", &inlet.direction, d)?;
@@ -242,7 +271,7 @@ pub(super) fn validate(s: &Scene) -> R {
             last = *t;
         }
     }
-    if s.fluid.is_empty() && s.inlet.is_none() {
+    if s.fluid.is_empty() && s.fluid_shapes.is_empty() && s.inlet.is_none() {
         return Err(SceneError::invalid(
             "fluid",
             "the scene has no fluid block and no inlet",
@@ -275,6 +304,18 @@ pub(super) fn validate(s: &Scene) -> R {
     }
     for (k, p) in o.tracers.iter().enumerate() {
         vector(&format!("observe.tracers[{k}]"), p, d)?;
+    }
+    if let Some(c) = &o.spread_center {
+        vector("observe.spread_center", c, d)?;
+    }
+    for (k, x) in o.spread_arrival_diameters.iter().enumerate() {
+        positive(&format!("observe.spread_arrival_diameters[{k}]"), *x)?;
+    }
+    if !o.spread_arrival_diameters.is_empty() && o.spread_center.is_none() {
+        return Err(SceneError::invalid(
+            "observe.spread_arrival_diameters",
+            "needs observe.spread_center (the axis the spread is measured about)",
+        ));
     }
 
     let v = &s.solver;
@@ -353,19 +394,16 @@ pub(super) fn validate(s: &Scene) -> R {
     }
 
     if !s.walls.is_empty() {
-        let mut wl = vec![f64::INFINITY; d];
-        let mut wh = vec![f64::NEG_INFINITY; d];
-        let tmp = Scene {
-            gates: Vec::new(),
-            fluid: Vec::new(),
-            inlet: None,
-            ..s.clone()
-        };
-        let (a, b) = scene_bounds(&tmp);
-        wl.copy_from_slice(&a[..d]);
-        wh.copy_from_slice(&b[..d]);
+        let (wl, wh) = walls_box(s);
         for (i, f) in s.fluid.iter().enumerate() {
-            inside(&format!("fluid[{i}]"), f, &wl, &wh)?;
+            inside(&format!("fluid[{i}]"), &f.min, &f.max, &wl, &wh)?;
+        }
+        for (i, f) in s.fluid_shapes.iter().enumerate() {
+            let (a, b, ra, rb) = f.axis();
+            let r = ra.max(rb);
+            let min: Vec<f64> = a.iter().zip(b).map(|(x, y)| x.min(*y) - r).collect();
+            let max: Vec<f64> = a.iter().zip(b).map(|(x, y)| x.max(*y) + r).collect();
+            inside(&format!("fluid_shapes[{i}]"), &min, &max, &wl, &wh)?;
         }
         if let Some(inlet) = &s.inlet {
             for k in 0..d {
@@ -377,6 +415,48 @@ pub(super) fn validate(s: &Scene) -> R {
                 }
             }
         }
+    }
+    Ok(())
+}
+
+/// A cylinder or frustum of fluid: finite end points that differ, radii > 0
+/// (a frustum may come to a point at one end: one radius 0, not both), and at
+/// least one spacing across somewhere, or it holds no particle.
+fn fluid_shape(f: &str, shape: &FluidShape, d: usize, l0: f64) -> R {
+    match shape {
+        FluidShape::Cylinder { a, b, radius } => {
+            vector(&format!("{f}.a"), a, d)?;
+            vector(&format!("{f}.b"), b, d)?;
+            positive(&format!("{f}.radius"), *radius)?;
+        }
+        FluidShape::Frustum {
+            a,
+            b,
+            radius_a,
+            radius_b,
+        } => {
+            vector(&format!("{f}.a"), a, d)?;
+            vector(&format!("{f}.b"), b, d)?;
+            non_negative(&format!("{f}.radius_a"), *radius_a)?;
+            non_negative(&format!("{f}.radius_b"), *radius_b)?;
+            if radius_a.max(*radius_b) <= 0.0 {
+                return Err(SceneError::invalid(
+                    format!("{f}.radius_b"),
+                    "radius_a and radius_b must not both be 0",
+                ));
+            }
+        }
+    }
+    let (a, b, ra, rb) = shape.axis();
+    let len: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
+    if len <= 0.0 {
+        return Err(SceneError::invalid(format!("{f}.b"), "must differ from a"));
+    }
+    if 2.0 * ra.max(rb) < l0 || len.sqrt() < l0 {
+        return Err(SceneError::invalid(
+            f,
+            format!("is thinner than one particle spacing ({l0} m): it would hold no particle"),
+        ));
     }
     Ok(())
 }
