@@ -93,8 +93,15 @@ def test_node_publishes_3d_clouds_with_real_z(tmp_path):
         assert c["width"] == n and c["finite"]
         assert c["fields"] == [list(f) for f in h.PARTICLE_FIELDS] or \
             [tuple(f) for f in c["fields"]] == h.PARTICLE_FIELDS
-        # Real z: the cone is 0.30 m high, its particles span most of it.
-        assert c["min"][2] > 0.0 and c["max"][2] - c["min"][2] > 0.15, c
+        # Real z: the points do not share one z. (At this coarse spacing a particle
+        # at the running edge dips to the plate's surface, half a spacing below its
+        # initial row: measured -1e-4 m; none goes deeper.)
+        assert c["min"][2] > -0.5 * SPACING_3D and c["max"][2] - c["min"][2] > 0.5 * SPACING_3D, c
         # and spread over x and y about the cone axis
         for ax in (0, 1):
             assert c["min"][ax] < -0.03 and c["max"][ax] > 0.03, (ax, c)
+    # The cone (0.30 m high at t = 0) slumps: its top falls from frame to frame
+    # (at 30 mm spacing it is one or two rows by 0.3 s).
+    tops = [c["max"][2] for c in clouds]
+    assert clouds[0]["max"][2] - clouds[0]["min"][2] > 0.1, clouds[0]
+    assert tops == sorted(tops, reverse=True) and tops[-1] < tops[0] - 0.05, tops
