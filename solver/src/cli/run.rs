@@ -263,7 +263,7 @@ fn write_outputs(
     let name = &summary.scene;
     // Plots are planar: a 3D run is drawn as its side view (flow axis, up axis).
     let view = side_view(sim);
-    let walls: Vec<[f64; 3]> = sim.wall_positions().iter().map(|p| view(p)).collect();
+    let walls: Vec<[f64; 3]> = sim.wall_positions().iter().map(&view).collect();
     let frames: Vec<(f64, Vec<ParticleState>)> = frames
         .iter()
         .map(|(t, ps)| {
