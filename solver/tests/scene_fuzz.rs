@@ -24,6 +24,7 @@ const TOP_LEVEL: &[&str] = &[
     "walls",
     "gates",
     "fluid",
+    "fluid_shapes",
     "inlet",
     "time",
     "observe",
