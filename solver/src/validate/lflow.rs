@@ -144,8 +144,20 @@ pub fn run_timestep(quick: bool, emit: &mut dyn FnMut(Row)) -> Result<(), String
         .iter()
         .map(|r| (r.get("l_flow_m").unwrap_or(f64::NAN) - reference).abs() / reference)
         .collect();
-    let falls = errors[..n - 1].windows(2).all(|w| w[1] < w[0]);
+    // Differences against the smallest step always fall for a monotone sequence;
+    // what shows convergence is successive differences that shrink (Richardson).
+    let values: Vec<f64> = rows
+        .iter()
+        .map(|r| r.get("l_flow_m").unwrap_or(f64::NAN))
+        .collect();
+    let richardson = (n >= 3).then(|| {
+        let ratio = steps[n - 3] / steps[n - 2];
+        ((values[n - 3] - values[n - 2]).abs() / (values[n - 2] - values[n - 1]).abs()).ln()
+            / ratio.ln()
+    });
+    let converges = richardson.is_some_and(|p| p.is_finite() && p > 0.0);
     for (k, mut r) in rows.into_iter().enumerate() {
+        r.put_opt("richardson_order", richardson.filter(|p| p.is_finite()));
         if k + 1 == n {
             r.note = "reference (smallest max_dt)".into();
         } else if quick {
@@ -154,8 +166,8 @@ pub fn run_timestep(quick: bool, emit: &mut dyn FnMut(Row)) -> Result<(), String
         } else {
             r.error = Some(errors[k]);
             if k + 2 == n && n >= 3 {
-                r.passed = Some(falls);
-                r.note = "passes if the error falls with the time step".into();
+                r.passed = Some(converges);
+                r.note = "passes if successive differences shrink (Richardson order > 0)".into();
             } else {
                 r.note = "against the smallest max_dt".into();
             }

@@ -259,7 +259,7 @@ pub fn resting(l0: f64, beta: f64) -> Result<Row, String> {
     let tau = REST_YIELD_RATIO * g * HALF_WIDTH;
     let sc = scene(l0, tau, beta)?;
     let mut row = Row::new("bingham-poiseuille", &sc);
-    row.model = Some("bingham".into());
+    row.model = Some("bingham below yield".into());
     row.beta = Some(beta);
     let mut meter = Meter::start();
     let mut sim = Simulation::from_scene(&sc).map_err(|e| e.to_string())?;

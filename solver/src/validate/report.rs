@@ -105,6 +105,9 @@ fn extras(r: &Row) -> String {
             if let Some(l) = f("l_flow_m") {
                 out.push(format!("L-flow {l:.3} m"));
             }
+            if let Some(p) = f("richardson_order") {
+                out.push(format!("Richardson order {p:.2}"));
+            }
         }
         "lflow-convergence" => {
             if let Some(l) = f("l_flow_m") {
