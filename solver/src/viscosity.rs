@@ -7,7 +7,8 @@
 //! implicitly: `v - dt/rho L_eta(v) = u`, a symmetric positive definite
 //! system (one per component) solved by conjugate gradients, so the stiff plug
 //! viscosity eta_0 = eta (1 + 1/beta) of the seed's bi-viscosity law needs no
-//! time-step cut. Wall and dummy particles are fixed (no-slip, u = 0).
+//! time-step cut. Wall and dummy particles do not move; the viscous term and
+//! the strain rate see them with a mirrored no-slip velocity (below).
 //!
 //! No-slip walls (Morris, Fox & Zhu 1997, JCP 136): a wall particle at depth
 //! `d_w` below the surface carries, for a fluid particle at distance `d_i`
