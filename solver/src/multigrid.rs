@@ -235,9 +235,14 @@ pub struct Multigrid {
     coarse: Vec<Csr>,
     /// `aggs[l]` maps level l to level l + 1.
     aggs: Vec<Aggregation>,
-    /// Smoother of every level but the coarsest.
+    /// Smoother of every level but the coarsest (and of the coarsest when
+    /// `coarsest_by_smoother`).
     smoothers: Vec<BlockIc>,
     direct: DenseCholesky,
+    /// The coarsest level is too large for the dense factor (coarsening stalled,
+    /// e.g. on the decoupled wall rows of a pour scene that holds no fluid yet):
+    /// it is solved approximately by its IC(0) smoother instead.
+    coarsest_by_smoother: bool,
     bufs: Vec<LevelBuf>,
     levels: usize,
 }
@@ -278,8 +283,20 @@ impl Multigrid {
             }
             let al = if l == 0 { a } else { &self.coarse[l - 1] };
             match next {
+                None if n > COARSE_MAX => {
+                    // A dense factor of n rows costs n^3 / 3: with a stalled
+                    // coarsening at 2e4 rows that was minutes per step.
+                    if self.smoothers.len() <= l {
+                        self.smoothers.push(BlockIc::default());
+                    }
+                    self.smoothers[l].refactor(al);
+                    self.coarsest_by_smoother = true;
+                    self.levels = l + 1;
+                    return;
+                }
                 None => {
                     self.direct.factor(al);
+                    self.coarsest_by_smoother = false;
                     self.levels = l + 1;
                     return;
                 }
@@ -310,6 +327,7 @@ impl Multigrid {
             aggs: &self.aggs,
             smoothers: &self.smoothers,
             direct: &self.direct,
+            coarsest_by_smoother: self.coarsest_by_smoother,
             levels: self.levels,
         };
         ctx.cycle(0, a, &mut self.bufs);
@@ -323,6 +341,7 @@ struct Ctx<'a> {
     aggs: &'a [Aggregation],
     smoothers: &'a [BlockIc],
     direct: &'a DenseCholesky,
+    coarsest_by_smoother: bool,
     levels: usize,
 }
 
@@ -334,7 +353,11 @@ impl Ctx<'_> {
             None => return,
         };
         if l + 1 == self.levels {
-            self.direct.solve(&cur.b, &mut cur.x);
+            if self.coarsest_by_smoother {
+                self.smoothers[l].apply(&cur.b, &mut cur.x);
+            } else {
+                self.direct.solve(&cur.b, &mut cur.x);
+            }
             return;
         }
         let sm = &self.smoothers[l];
@@ -379,6 +402,30 @@ impl Ctx<'_> {
 mod tests {
     use super::*;
     use crate::linalg::Cg;
+
+    /// Rows that do not couple (the walls of a pour scene before any fluid
+    /// arrives) cannot be aggregated: the hierarchy stops at a large level that
+    /// must not get a dense factor (that took minutes a step at 1.4e4 rows).
+    #[test]
+    fn stalled_coarsening_uses_the_smoother_not_a_dense_factor() {
+        let n = 20_000;
+        let a = Csr::assemble(n, |_, _| 2.0);
+        let mut mg = Multigrid::default();
+        mg.setup(&a);
+        assert_eq!(mg.levels(), 1);
+        assert!(mg.coarsest_by_smoother);
+        assert_eq!(
+            mg.direct.n, 0,
+            "a dense factor of {} rows was built",
+            mg.direct.n
+        );
+        let b: Vec<f64> = (0..n).map(|i| i as f64).collect();
+        let mut cg = Cg::with_multigrid();
+        let mut x = vec![0.0; n];
+        let st = cg.solve(&a, &b, &mut x, 1e-12, 10);
+        assert!(st.converged && st.iterations <= 2, "{st:?}");
+        assert!((x[n - 1] - (n - 1) as f64 / 2.0).abs() < 1e-9);
+    }
 
     /// 2D 5-point Poisson with a small shift: CG with the multigrid preconditioner
     /// reproduces a known solution with few iterations that hardly grow with n,
