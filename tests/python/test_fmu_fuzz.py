@@ -55,9 +55,11 @@ ALLOWED = {
 
 # Value references (fmu/src/model.rs).
 REAL_INPUTS = {0: "pour_rate", 1: "yield_stress", 2: "plastic_viscosity", 3: "density", 4: "beta", 5: "particle_spacing"}
-REAL_OUTPUTS = {8: "flow_distance", 9: "poured_volume", 10: "unyielded_fraction", 11: "front_velocity"}
+REAL_OUTPUTS = {
+    8: "flow_distance", 9: "poured_volume", 10: "unyielded_fraction", 11: "front_velocity", 14: "spread_diameter",
+}
 VR_SCENE, VR_MCAP, VR_COUNT, VR_STOPPED = 6, 7, 12, 13
-BAD_VRS = [14, 99, 1000, 2**31 - 1, 2**32 - 1]
+BAD_VRS = [15, 99, 1000, 2**31 - 1, 2**32 - 1]
 
 NASTY_REALS = [
     float("nan"), float("inf"), float("-inf"), -1.0, -0.0, 0.0, 1e308, -1e308, 5e-324, 1e-300, 1e300,
@@ -426,6 +428,18 @@ def unzipdir(tmp_path_factory):
     if not p.is_file():
         pytest.fail(f"{p} missing: run `cargo run --release -p concrete-mps-fmu --bin package-fmu`")
     return extract(str(p), unzipdir=str(tmp_path_factory.mktemp("fuzz") / "ConcreteMPS"))
+
+
+def test_value_reference_table_matches_the_model_description(unzipdir):
+    """The tables above drive the fuzzer: a variable added to the FMU must be added here."""
+    from fmpy import read_model_description
+
+    md = read_model_description(os.path.join(unzipdir, "modelDescription.xml"))
+    by_vr = {v.valueReference: v.name for v in md.modelVariables}
+    expected = {**REAL_INPUTS, **REAL_OUTPUTS, VR_SCENE: "scene", VR_MCAP: "mcap_path",
+                VR_COUNT: "particle_count", VR_STOPPED: "stopped"}
+    assert by_vr == expected
+    assert not set(BAD_VRS) & set(by_vr)
 
 
 def run_child(unzipdir, seed, length, tmpdir, timeout=60, mem_bytes=None):
