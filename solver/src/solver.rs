@@ -235,21 +235,14 @@ impl<const D: usize> Solver<D> {
             .unwrap_or(0.0)
     }
 
-    /// Time step the adaptive rule (or the scene's fixed dt) asks for now.
-    fn natural_dt(&self) -> f64 {
-        if let Some(dt) = self.time_ctl.dt {
-            return dt;
-        }
-        self.natural_dt_for(self.fluid_vmax())
-    }
-
     /// Largest fluid speed.
     fn fluid_vmax(&self) -> f64 {
         let fs = self.p.fluid_start();
         par::max(self.p.n_fluid(), |f| self.p.vel[fs + f].norm())
     }
 
-    /// `natural_dt` for a known largest fluid speed `vmax`.
+    /// Time step the adaptive rule (or the scene's fixed dt) asks for, given the
+    /// largest fluid speed `vmax`.
     fn natural_dt_for(&self, vmax: f64) -> f64 {
         if let Some(dt) = self.time_ctl.dt {
             return dt;
@@ -295,14 +288,15 @@ impl<const D: usize> Solver<D> {
         let eps = 1e-12 * t.abs().max(1.0);
         while self.time < t - eps {
             let remaining = t - self.time;
-            let natural = self.natural_dt();
+            let vmax = self.fluid_vmax();
+            let natural = self.natural_dt_for(vmax);
             // Spread what is left evenly over the steps still needed: a step much
             // shorter than its neighbours shifts the PPE's balance against gravity
             // (the predicted positions fall by dt^2 g) and kicks a resting body by
             // mm/s, so no sliver is left for the last step.
             let steps_left = (remaining / natural * (1.0 - 1e-9)).ceil().max(1.0);
             let limit = remaining / steps_left;
-            self.step(limit)?;
+            self.step_with(limit, vmax, natural)?;
             n += 1;
         }
         if (self.time - t).abs() <= eps {
@@ -412,11 +406,18 @@ impl<const D: usize> Solver<D> {
 
     /// One step of at most `limit` seconds.
     pub fn step(&mut self, limit: f64) -> Result<(), SimError> {
-        let t0 = std::time::Instant::now();
-        self.open_due_gates();
         // one speed scan serves the time step and the neighbour skin
         let vmax = self.fluid_vmax();
         let natural = self.natural_dt_for(vmax);
+        self.step_with(limit, vmax, natural)
+    }
+
+    /// [`Solver::step`] with the largest fluid speed and the natural step already
+    /// measured on the current state (opening a gate removes walls only, so
+    /// neither changes before the step uses them).
+    fn step_with(&mut self, limit: f64, vmax: f64, natural: f64) -> Result<(), SimError> {
+        let t0 = std::time::Instant::now();
+        self.open_due_gates();
         let dt = natural.min(limit);
         if dt.is_nan() || dt <= 0.0 || !dt.is_finite() {
             return Err(SimError::Diverged {

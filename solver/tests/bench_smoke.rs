@@ -2,7 +2,8 @@
 //! positive numbers.
 #![cfg(feature = "cli")]
 
-use concrete_mps::cli::bench::{bench_report, loglog_slope, BenchConfig};
+use concrete_mps::cli::bench::{bench_report, BenchConfig};
+use concrete_mps::validate::observed_order;
 
 #[test]
 fn quick_bench_report_has_keys_and_positive_numbers() {
@@ -59,11 +60,12 @@ fn quick_bench_report_has_keys_and_positive_numbers() {
 }
 
 #[test]
-fn loglog_slope_of_a_power_law() {
+fn growth_exponent_of_a_power_law() {
     let xy: Vec<(f64, f64)> = [1e3, 1e4, 1e5]
         .iter()
         .map(|&x: &f64| (x, 2.0 * x.powf(1.2)))
         .collect();
-    let s = loglog_slope(&xy).expect("slope");
+    // the bench's exponent of time per step against N
+    let s = observed_order(&xy).expect("slope");
     assert!((s - 1.2).abs() < 1e-12);
 }

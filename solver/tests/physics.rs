@@ -1,6 +1,7 @@
 //! Known answers at the default resolution (physics.md 3; issue 2's checks).
 
 use concrete_mps::validate::dam_break::MARTIN_MOYCE;
+use concrete_mps::validate::hydrostatic::RowProfile;
 use concrete_mps::{Scene, Simulation};
 use rayon::prelude::*;
 
@@ -23,41 +24,25 @@ fn hydrostatic_pressure_profile() {
             ke_at_2s = sim.observables().kinetic_energy_j;
         }
     }
-    let rows = (h / l0).round() as usize;
-    let mut sum_p = vec![0.0; rows];
-    let mut sum_y = vec![0.0; rows];
-    let mut count = vec![0usize; rows];
+    let mut profile = RowProfile::new(h, l0, 1);
     let mut ke_max_late: f64 = 0.0;
     while sim.time() < 5.0 {
         sim.step().unwrap();
         let o = sim.observables();
         vmax = vmax.max(o.max_speed_m_s);
         ke_max_late = ke_max_late.max(o.kinetic_energy_j);
-        for p in sim.fluid_particles() {
-            let r = (p.position[1] / l0).floor();
-            if r >= 0.0 && (r as usize) < rows {
-                sum_p[r as usize] += p.pressure;
-                sum_y[r as usize] += p.position[1];
-                count[r as usize] += 1;
-            }
-        }
+        profile.add(&sim);
     }
     // MPS imposes p = 0 at the centres of the surface particles, l0/2 below the
     // material surface H: the discrete model's pressure is rho g (H_s - y) with
     // H_s the mean height of the top particle row. Check the profile against
     // that, and against the physical H = 0.48 m at the bottom (MPS-Basic's case).
-    let top = (0..rows).rev().find(|r| count[*r] > 0).unwrap();
-    let h_s = sum_y[top] / count[top] as f64;
+    let h_s = profile.surface().unwrap();
     let mut worst: f64 = 0.0;
-    for r in 0..rows {
-        if count[r] == 0 {
-            continue;
-        }
-        let y = sum_y[r] / count[r] as f64;
+    for (y, p) in profile.rows() {
         if y > h - 3.0 * l0 {
             continue;
         }
-        let p = sum_p[r] / count[r] as f64;
         let exact = rho * g * (h_s - y);
         let err = (p - exact).abs() / exact;
         println!(
@@ -68,8 +53,8 @@ fn hydrostatic_pressure_profile() {
         );
         worst = worst.max(err);
     }
-    let bottom = sum_p[0] / count[0] as f64;
-    let bottom_exact = rho * g * (h - sum_y[0] / count[0] as f64);
+    let (bottom_y, bottom) = profile.rows()[0];
+    let bottom_exact = rho * g * (h - bottom_y);
     println!(
         "hydrostatic: H_s = {h_s:.4} m, worst error vs rho g (H_s - y) {:.2} %, bottom {bottom:.0} Pa vs {bottom_exact:.0} Pa, max speed {vmax:.4} m/s",
         100.0 * worst

@@ -4,6 +4,7 @@
 
 use concrete_mps::scene::FluidShape;
 use concrete_mps::validate::dam_break::MARTIN_MOYCE;
+use concrete_mps::validate::hydrostatic::RowProfile;
 use concrete_mps::{Scene, Simulation};
 
 /// A 3D tank of water at rest, `w` x `w` footprint, `h` deep, spacing `l0`, g = 10.
@@ -64,10 +65,7 @@ fn hydrostatic_3d_pressure_profile() {
     assert_eq!(sim.observables().particle_count, 6 * 6 * 10);
     sim.advance_to(1.0).unwrap();
     let ke_settled = sim.observables().kinetic_energy_j;
-    let rows = (h / l0).round() as usize;
-    let mut sum_p = vec![0.0; rows];
-    let mut sum_z = vec![0.0; rows];
-    let mut count = vec![0usize; rows];
+    let mut profile = RowProfile::new(h, l0, 2);
     let mut vmax: f64 = 0.0;
     let mut ke_max: f64 = 0.0;
     while sim.time() < 2.0 {
@@ -75,27 +73,14 @@ fn hydrostatic_3d_pressure_profile() {
         let o = sim.observables();
         vmax = vmax.max(o.max_speed_m_s);
         ke_max = ke_max.max(o.kinetic_energy_j);
-        for p in sim.fluid_particles() {
-            let r = (p.position[2] / l0).floor();
-            if r >= 0.0 && (r as usize) < rows {
-                sum_p[r as usize] += p.pressure;
-                sum_z[r as usize] += p.position[2];
-                count[r as usize] += 1;
-            }
-        }
+        profile.add(&sim);
     }
-    let top = (0..rows).rev().find(|r| count[*r] > 0).unwrap();
-    let h_s = sum_z[top] / count[top] as f64;
+    let h_s = profile.surface().unwrap();
     let mut worst: f64 = 0.0;
-    for r in 0..rows {
-        if count[r] == 0 {
-            continue;
-        }
-        let z = sum_z[r] / count[r] as f64;
+    for (z, p) in profile.rows() {
         if z > h - 3.0 * l0 {
             continue;
         }
-        let p = sum_p[r] / count[r] as f64;
         let exact = rho * g * (h_s - z);
         let err = (p - exact).abs() / exact;
         println!(

@@ -176,24 +176,6 @@ pub fn sized_dam_break(target: usize) -> Result<(Scene, Simulation), String> {
     Ok((scene, sim))
 }
 
-/// Least-squares slope of ln y against ln x.
-pub fn loglog_slope(xy: &[(f64, f64)]) -> Option<f64> {
-    let pts: Vec<(f64, f64)> = xy
-        .iter()
-        .filter(|(x, y)| *x > 0.0 && *y > 0.0)
-        .map(|(x, y)| (x.ln(), y.ln()))
-        .collect();
-    if pts.len() < 2 {
-        return None;
-    }
-    let n = pts.len() as f64;
-    let mx = pts.iter().map(|p| p.0).sum::<f64>() / n;
-    let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
-    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
-    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    (sxx > 0.0).then(|| sxy / sxx)
-}
-
 fn bar(progress: bool, len: u64) -> ProgressBar {
     if !progress {
         return ProgressBar::hidden();
@@ -427,7 +409,7 @@ pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
             .filter(|v| v["threads"].as_u64() == Some(t as u64))
             .map(|v| (f(v, "particles"), f(v, "time_per_step_s")))
             .collect();
-        exponent.insert(t.to_string(), json!(loglog_slope(&xy)));
+        exponent.insert(t.to_string(), json!(crate::validate::observed_order(&xy)));
     }
     // speed-up of the largest thread count over 1 at the largest N
     let largest = cases

@@ -12,6 +12,61 @@ use crate::{Scene, Simulation};
 /// Physical depth (m).
 const DEPTH: f64 = 0.48;
 
+/// Pressure summed per particle row (bins of one spacing along the vertical
+/// axis), for time averages of a tank at rest. Shared by this case and the 2D
+/// and 3D hydrostatic tests.
+pub struct RowProfile {
+    l0: f64,
+    axis: usize,
+    sum_p: Vec<f64>,
+    sum_y: Vec<f64>,
+    count: Vec<usize>,
+}
+
+impl RowProfile {
+    /// Rows of spacing `l0` up to `depth` along coordinate `axis` (1 in 2D, 2 in 3D).
+    pub fn new(depth: f64, l0: f64, axis: usize) -> RowProfile {
+        let rows = (depth / l0).round() as usize;
+        RowProfile {
+            l0,
+            axis,
+            sum_p: vec![0.0; rows],
+            sum_y: vec![0.0; rows],
+            count: vec![0; rows],
+        }
+    }
+
+    /// Add the fluid particles of the current state.
+    pub fn add(&mut self, sim: &Simulation) {
+        for p in sim.fluid_particles() {
+            let y = p.position[self.axis];
+            let r = (y / self.l0).floor();
+            if r >= 0.0 && (r as usize) < self.count.len() {
+                let r = r as usize;
+                self.sum_p[r] += p.pressure;
+                self.sum_y[r] += y;
+                self.count[r] += 1;
+            }
+        }
+    }
+
+    /// (mean height, mean pressure) of every row that held particles, bottom up.
+    pub fn rows(&self) -> Vec<(f64, f64)> {
+        (0..self.count.len())
+            .filter(|r| self.count[*r] > 0)
+            .map(|r| {
+                let n = self.count[r] as f64;
+                (self.sum_y[r] / n, self.sum_p[r] / n)
+            })
+            .collect()
+    }
+
+    /// H_s: mean height of the top row, where MPS imposes p = 0.
+    pub fn surface(&self) -> Option<f64> {
+        self.rows().last().map(|r| r.0)
+    }
+}
+
 /// (spacing m, end time s, averaging window s) of the full run, coarse to fine.
 pub const FULL: &[(f64, f64, f64)] = &[(0.024, 4.0, 1.0), (0.012, 4.0, 1.0), (0.008, 4.0, 1.0)];
 /// The quick run.
@@ -53,10 +108,7 @@ pub fn one(l0: f64, t_end: f64, t_avg: f64) -> Result<Row, String> {
     let mut row = Row::new("hydrostatic", &scene);
     let mut meter = Meter::start();
     let mut sim = Simulation::from_scene(&scene).map_err(|e| e.to_string())?;
-    let rows = (DEPTH / l0).round() as usize;
-    let mut sum_p = vec![0.0; rows];
-    let mut sum_y = vec![0.0; rows];
-    let mut count = vec![0usize; rows];
+    let mut profile = RowProfile::new(DEPTH, l0, 1);
     let mut vmax: f64 = 0.0;
     let mut vmax_late: f64 = 0.0;
     let mut ke_max_late: f64 = 0.0;
@@ -69,29 +121,14 @@ pub fn one(l0: f64, t_end: f64, t_avg: f64) -> Result<Row, String> {
             vmax_late = vmax_late.max(o.max_speed_m_s);
             ke_max_late = ke_max_late.max(o.kinetic_energy_j);
             samples += 1;
-            for p in sim.fluid_particles() {
-                let r = (p.position[1] / l0).floor();
-                if r >= 0.0 && (r as usize) < rows {
-                    sum_p[r as usize] += p.pressure;
-                    sum_y[r as usize] += p.position[1];
-                    count[r as usize] += 1;
-                }
-            }
+            profile.add(&sim);
         }
     }
     meter.finish(&sim, &mut row);
-    let top = (0..rows)
-        .rev()
-        .find(|r| count[*r] > 0)
-        .ok_or("hydrostatic: no particle rows")?;
-    let h_s = sum_y[top] / count[top] as f64;
+    let h_s = profile.surface().ok_or("hydrostatic: no particle rows")?;
+    let rows = profile.rows();
     let (mut num_s, mut den_s, mut num_h, mut den_h) = (0.0, 0.0, 0.0, 0.0);
-    for r in 0..rows {
-        if count[r] == 0 {
-            continue;
-        }
-        let y = sum_y[r] / count[r] as f64;
-        let p = sum_p[r] / count[r] as f64;
+    for &(y, p) in &rows {
         let exact_s = rho * g * (h_s - y);
         let exact_h = rho * g * (DEPTH - y);
         num_s += (p - exact_s).powi(2);
@@ -100,8 +137,7 @@ pub fn one(l0: f64, t_end: f64, t_avg: f64) -> Result<Row, String> {
         den_h += exact_h.powi(2);
     }
     let err = (num_s / den_s).sqrt();
-    let bottom = sum_p[0] / count[0].max(1) as f64;
-    let bottom_y = sum_y[0] / count[0].max(1) as f64;
+    let (bottom_y, bottom) = rows[0];
     let mass = rho * sim.observables().fluid_volume_m3;
     let v_rms = (2.0 * ke_max_late / mass).sqrt();
     row.error = Some(err);

@@ -216,6 +216,7 @@ impl Meter {
 
 /// Observed order of convergence from errors at spacings h (pairs (h, e)),
 /// least squares on log e = p log h + c; None with fewer than two usable points.
+/// The bench uses it too, for the growth exponent of time per step against N.
 pub fn observed_order(points: &[(f64, f64)]) -> Option<f64> {
     let pts: Vec<(f64, f64)> = points
         .iter()
