@@ -32,6 +32,7 @@ pub fn bench(points: usize, rate: f64, seconds: f64, wait: f64) -> Result<(), St
             velocity: [0.1, 0.0, 0.0],
             pressure: 1000.0,
             unyielded: i % 2 == 0,
+            shear_rate: 0.0,
         })
         .collect();
     let frames = (seconds * rate).round().max(1.0) as u64;

@@ -23,6 +23,9 @@ pub struct ParticleState {
     pub pressure: f64,
     /// Seed's unyielded flag (gdot < pi_c).
     pub unyielded: bool,
+    /// Equivalent shear rate gdot (1/s) of the yield test, measured at the
+    /// start of the last step.
+    pub shear_rate: f64,
 }
 
 enum Inner {

@@ -82,6 +82,9 @@ pub struct Solver<const D: usize> {
     x_star: Vec<SVector<f64, D>>,
     u_star: Vec<SVector<f64, D>>,
     grad: Vec<SVector<f64, D>>,
+    /// Acceleration through the implicit viscous operator, and the one added after it.
+    visc_force: Vec<SVector<f64, D>>,
+    visc_after: Vec<SVector<f64, D>>,
     backup_pos: Vec<SVector<f64, D>>,
     backup_vel: Vec<SVector<f64, D>>,
     n_star: Vec<f64>,
@@ -166,6 +169,8 @@ impl<const D: usize> Solver<D> {
             x_star: Vec::new(),
             u_star: Vec::new(),
             grad: Vec::new(),
+            visc_force: Vec::new(),
+            visc_after: Vec::new(),
             backup_pos: Vec::new(),
             backup_vel: Vec::new(),
             n_star: Vec::new(),
@@ -404,6 +409,39 @@ impl<const D: usize> Solver<D> {
         self.gdot_smooth = rates;
     }
 
+    /// The explicit accelerations of the viscous step (`viscosity` module doc):
+    /// incremental, `g - grad p^n / rho` through the implicit operator and
+    /// `grad p^n / rho` after it, with the gradient of the current pressure at
+    /// the current positions; gravity-after, nothing through it and `g` after.
+    fn split_viscous_forces(&mut self) {
+        let nf = self.p.n_fluid();
+        let g = self.gravity;
+        match self.spec.viscous_splitting {
+            crate::scene::ViscousSplitting::GravityAfter => {
+                self.visc_force.clear();
+                self.visc_force.resize(nf, SVector::zeros());
+                self.visc_after.clear();
+                self.visc_after.resize(nf, g);
+            }
+            crate::scene::ViscousSplitting::Incremental => {
+                pressure::gradient(
+                    &self.kernel,
+                    &self.p,
+                    &self.nbr,
+                    &self.p.pos,
+                    self.spec.pressure_gradient == crate::scene::GradientForm::Corrected,
+                    &mut self.visc_after,
+                );
+                let inv_rho = 1.0 / self.material.density;
+                self.visc_force.clear();
+                for a in &mut self.visc_after {
+                    *a *= inv_rho;
+                    self.visc_force.push(g - *a);
+                }
+            }
+        }
+    }
+
     /// One step of at most `limit` seconds.
     pub fn step(&mut self, limit: f64) -> Result<(), SimError> {
         // one speed scan serves the time step and the neighbour skin
@@ -435,6 +473,7 @@ impl<const D: usize> Solver<D> {
         // 1. rheology and implicit viscous prediction
         self.measure_shear_rates();
         self.update_rheology_fields();
+        self.split_viscous_forces();
         let visc_stats = viscosity::implicit_predict(
             &self.kernel,
             &self.p,
@@ -443,7 +482,8 @@ impl<const D: usize> Solver<D> {
             &self.wall_gap,
             rho,
             dt,
-            &self.gravity,
+            &self.visc_force,
+            &self.visc_after,
             self.spec.viscosity_tolerance,
             &mut self.visc_sys,
             &mut self.u_star,
@@ -745,6 +785,7 @@ impl<const D: usize> Solver<D> {
                 velocity: to3(&self.p.vel[i]),
                 pressure: self.p.pressure[i],
                 unyielded: un.get(f).copied().unwrap_or(false),
+                shear_rate: self.p.shear_rate[i],
             });
         }
     }

@@ -20,14 +20,27 @@
 //! Bingham film (validate bingham-poiseuille) slid at 6 mm/s on its floor and
 //! ran 20-40 % fast.
 //!
-//! Gravity is added after the solve, `u* = v + dt g`, not inside its right-hand
-//! side. Under a hydrostatic balance the pressure carries the weight; putting
-//! `dt g` through the implicit viscous operator damps it next to no-slip walls,
-//! and that damped kick has a rotational part the pressure projection cannot
-//! remove. In a concrete layer at rest (examples/scenes/hard/rest-layer.toml)
-//! it drove a steady circulation of 1.4 mm/s rms (rising along the side walls)
-//! that scaled with dt; with the kick outside the solve the layer rests at
-//! 0.1 mm/s rms.
+//! Splitting from the projection (`solver.viscous_splitting`). The implicit
+//! operator `S = (I - dt/rho L_eta)^-1` acts on `u^n + dt f`, with `f = g -
+//! grad p^n / rho` the net force of the last step, and `dt grad p^n / rho` is
+//! added back after it: `u* = S(u^n + dt f) + dt grad p^n / rho`; the
+//! projection then removes `dt grad p^(n+1) / rho` as before (incremental
+//! pressure correction, Goda 1979, JCP 30; van Kan 1986, SIAM J. Sci. Stat.
+//! Comput. 7). Its steady state solves `-L_eta u / rho = f` exactly.
+//!
+//! Two plainer splits were measured and left behind:
+//! - `dt g` inside `S` (physics.md 1, step 1): under a hydrostatic balance the
+//!   pressure carries the weight, but `S` damps `dt g` next to no-slip walls
+//!   and the damped part is rotational, so the projection cannot remove it. A
+//!   concrete layer at rest (examples/scenes/hard/rest-layer.toml) circulated
+//!   at 1.4 mm/s rms, rising along the side walls.
+//! - `u* = S u^n + dt g` (`gravity-after`): rests, but its steady state solves
+//!   `-L_eta u / rho = f - dt L_eta f / rho`. Where `f` does not vanish at a
+//!   no-slip wall (any sheared flow), the extra term is of the order of the
+//!   viscous diffusion number `eta dt / (rho l0^2)` times `f` on the first
+//!   rows: about 20 in the seed's unyielded concrete at dt = 2e-3 s. The
+//!   L-flow value then depended on the time step (0.427 / 0.410 / 0.385 m at
+//!   6 s for max_dt 2e-3 / 1e-3 / 5e-4 s).
 
 use nalgebra::{SMatrix, SVector};
 
@@ -171,8 +184,10 @@ pub fn smooth<const D: usize>(
     });
 }
 
-/// Implicit viscous prediction, then the explicit gravity kick. `u_star[f]`
-/// (fluid-indexed) receives u*.
+/// Implicit viscous prediction. `force[f]` (fluid-indexed) is the explicit
+/// acceleration that goes through the implicit operator and `after[f]` the
+/// one added after it (see the module doc on the splitting); `u_star[f]`
+/// receives `S(u^n + dt force) + dt after`.
 #[allow(clippy::too_many_arguments)]
 pub fn implicit_predict<const D: usize>(
     k: &Kernel,
@@ -182,7 +197,8 @@ pub fn implicit_predict<const D: usize>(
     gaps: &[f64],
     density: f64,
     dt: f64,
-    gravity: &SVector<f64, D>,
+    force: &[SVector<f64, D>],
+    after: &[SVector<f64, D>],
     tol: f64,
     sys: &mut System,
     u_star: &mut Vec<SVector<f64, D>>,
@@ -225,16 +241,15 @@ pub fn implicit_predict<const D: usize>(
     // one factorisation serves the D component solves (same matrix)
     cg.prepare(mat);
     for comp in 0..D {
-        par::fill(b, |f| p.vel[fs + f][comp]);
-        // warm start from the old velocity
+        par::fill(b, |f| p.vel[fs + f][comp] + dt * force[f][comp]);
+        // warm start from the right-hand side (the old velocity plus the kick)
         x.copy_from_slice(b);
         let s = cg.solve_prepared(mat, b, x, tol, 2000);
         stats.iterations += s.iterations;
         stats.relative_residual = stats.relative_residual.max(s.relative_residual);
         stats.converged &= s.converged;
-        let kick = dt * gravity[comp];
         for f in 0..nf {
-            u_star[f][comp] = x[f] + kick;
+            u_star[f][comp] = x[f] + dt * after[f][comp];
         }
     }
     stats

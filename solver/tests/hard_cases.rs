@@ -551,8 +551,9 @@ fn run_rest_layer(t_end: f64) -> (f64, f64, f64) {
 /// A long rest (reduced to 4 s; the 60 s run is `concrete-mps run
 /// examples/scenes/hard/rest-layer.toml`): a settled concrete layer filling a box
 /// from wall to wall stays at rest, below the 1 mm/s. Measured on main:
-/// vmax 0.73 mm/s at 4 s (rms 0.12 mm/s), no energy gain. Before the gravity kick
-/// moved out of the implicit viscous solve it circulated at 1.7-3.4 mm/s.
+/// vmax 0.09 mm/s at 4 s with the incremental viscous split (0.73 mm/s with
+/// `dt g` added after the solve), no energy gain. With `dt g` inside the
+/// implicit viscous solve it circulated at 1.7-3.4 mm/s.
 #[test]
 fn settled_concrete_layer_stays_at_rest() {
     let (v_end, peak, drift) = run_rest_layer(4.0);

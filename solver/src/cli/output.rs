@@ -127,12 +127,12 @@ pub fn write_particles(path: &Path, ps: &[ParticleState]) -> std::io::Result<()>
     let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(
         f,
-        "id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,pressure_pa,unyielded"
+        "id,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,pressure_pa,unyielded,shear_rate_1_s"
     )?;
     for p in ps {
         writeln!(
             f,
-            "{},{:.6},{:.6},{:.6},{:.6e},{:.6e},{:.6e},{:.3},{}",
+            "{},{:.6},{:.6},{:.6},{:.6e},{:.6e},{:.6e},{:.3},{},{:.4e}",
             p.id,
             p.position[0],
             p.position[1],
@@ -141,7 +141,8 @@ pub fn write_particles(path: &Path, ps: &[ParticleState]) -> std::io::Result<()>
             p.velocity[1],
             p.velocity[2],
             p.pressure,
-            p.unyielded as u8
+            p.unyielded as u8,
+            p.shear_rate
         )?;
     }
     f.flush()

@@ -412,6 +412,7 @@ mod tests {
             velocity: [0.5, 0.0, 0.0],
             pressure: 100.0,
             unyielded: true,
+            shear_rate: 0.0,
         };
         let msg =
             PointCloud2::from_positions(&[[1.0, 2.0, 0.0]], "ab", Time { sec: 3, nanosec: 4 });

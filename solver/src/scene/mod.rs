@@ -335,6 +335,22 @@ pub enum GradientForm {
     Corrected,
 }
 
+/// How the implicit viscous step is split from the pressure projection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ViscousSplitting {
+    /// The net force of the last step, `g - grad p^n / rho`, goes through the
+    /// implicit viscous operator; its steady state is exact (Goda 1979 /
+    /// van Kan 1986 incremental pressure correction).
+    #[default]
+    Incremental,
+    /// Only the old velocity goes through the implicit operator; `dt g` is
+    /// added after it (the textbook MPS split). Its steady state carries an
+    /// error of the order of the viscous diffusion number `nu dt / l0^2` at
+    /// no-slip walls.
+    GravityAfter,
+}
+
 /// Numerical settings (defaults follow physics.md 1 / MPS-Basic).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -356,6 +372,10 @@ pub struct SolverSpec {
     /// surface, walls), which made the plug of a film look yielded.
     #[serde(default)]
     pub velocity_gradient: GradientForm,
+    /// Split of the viscous step from the projection: `incremental` (default)
+    /// or `gravity-after`.
+    #[serde(default)]
+    pub viscous_splitting: ViscousSplitting,
     /// Relaxation of the density term of the PPE source.
     #[serde(default = "default_gamma")]
     pub gamma: f64,
@@ -427,6 +447,7 @@ impl Default for SolverSpec {
             ppe_source: PpeSource::default(),
             pressure_gradient: GradientForm::default(),
             velocity_gradient: GradientForm::default(),
+            viscous_splitting: ViscousSplitting::default(),
             gamma: default_gamma(),
             compressibility: default_alpha(),
             surface_threshold: None,

@@ -18,9 +18,18 @@
 //!
 //! Measured on the middle third of the layer at the end: per row of particles
 //! (bins of one spacing above the floor) the mean speed along the slope.
-//! Error: relative L2 error of that profile against `u(s)`. Plug: the thickness
-//! of the rows whose particles are mostly unyielded (the seed's flag), against
-//! `y0`, in spacings.
+//! Error: relative L2 error of that profile against `u(s)`. Plug: the depth
+//! below the surface at which the shear rate of that mean profile first exceeds
+//! the bi-viscous threshold `pi_c` (linear between row interfaces), against `y0`,
+//! in spacings; the thickness of the rows whose particles are mostly unyielded
+//! (the seed's per-particle flag) is reported beside it. Both find the plug
+//! eroded from below (at l0 = 5 mm: 4.7 mm from the profile, 0 from the flags,
+//! against 15 mm). It is not noise: per row the particles' shear rates lie
+//! within 10 % of their median (`examples/film_probe.rs`), and the plug's lower
+//! rows really shear at 4-8 times `pi_c`. The harmonic-mean viscosity between
+//! a plug particle and a yielded one is about `2 eta`, so the plug's edge is
+//! sheared as if yielded, and yields. The arithmetic mean (tried, not kept: the
+//! issue and the seed ask for the harmonic one) doubled the plug to 9.5 mm.
 //!
 //! Below the yield threshold (`G H <= tau_y`) an ideal Bingham layer stays at
 //! rest; the bi-viscous one creeps at most at `G H^2 / (2 eta_0)` (plug
@@ -227,13 +236,16 @@ pub fn flowing_with(l0: f64, beta: f64, plug_fraction: f64) -> Result<Row, Strin
     };
     let y0 = tau / g;
     let rigid_rows = prof.unyielded.iter().filter(|f| **f >= 0.5).count();
-    let plug_sim = rigid_rows as f64 * l0;
+    let plug_flags = rigid_rows as f64 * l0;
+    let pi_c = beta * tau / VISCOSITY;
+    let plug_sim = plug_from_profile(&prof.speed, l0, pi_c);
     let u_plug = centre_speed(&prof);
     row.error = Some(error);
     row.put("yield_stress_pa", tau);
     row.put("plug_thickness_m", plug_sim);
     row.put("plug_thickness_theory_m", y0);
     row.put("plug_thickness_error_l0", (plug_sim - y0).abs() / l0);
+    row.put("plug_thickness_unyielded_flags_m", plug_flags);
     row.put("plug_speed_m_s", u_plug);
     row.put(
         "plug_speed_theory_m_s",
@@ -244,6 +256,27 @@ pub fn flowing_with(l0: f64, beta: f64, plug_fraction: f64) -> Result<Row, Strin
         plug_before.map(|b| (u_plug - b) / u_plug),
     );
     Ok(row)
+}
+
+/// Depth below the surface (m) of the plug of a mean speed profile `speed`
+/// (bins of `l0` from the floor up, the last one under the surface): where the
+/// profile's shear rate `|du/ds|`, taken between neighbouring rows and zero at
+/// the stress-free surface, first exceeds `pi_c`, interpolated linearly between
+/// row interfaces. The whole layer when it never does.
+pub fn plug_from_profile(speed: &[f64], l0: f64, pi_c: f64) -> f64 {
+    let (mut s_prev, mut rate_prev) = (0.0, 0.0);
+    for k in (1..speed.len()).rev() {
+        let s = (speed.len() - k) as f64 * l0;
+        let rate = ((speed[k] - speed[k - 1]) / l0).abs();
+        if !rate.is_finite() {
+            break;
+        }
+        if rate > pi_c {
+            return s_prev + (s - s_prev) * (pi_c - rate_prev) / (rate - rate_prev);
+        }
+        (s_prev, rate_prev) = (s, rate);
+    }
+    speed.len() as f64 * l0
 }
 
 /// Speed of the top row (the plug, next to the stress-free surface).
@@ -295,6 +328,35 @@ pub fn resting(l0: f64, beta: f64) -> Result<Row, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The analytic profile sampled at row centres gives back its plug within
+    /// half a spacing; a Newtonian profile has none; a flat one is all plug.
+    #[test]
+    fn plug_from_profile_recovers_the_analytic_plug() {
+        let g = body_force();
+        let l0 = 0.0025;
+        let bins = (HALF_WIDTH / l0).round() as usize;
+        let sample = |tau: f64| -> Vec<f64> {
+            (0..bins)
+                .map(|k| {
+                    let s = HALF_WIDTH - (k as f64 + 0.5) * l0;
+                    bingham_speed(s, HALF_WIDTH, g, VISCOSITY, tau)
+                })
+                .collect()
+        };
+        let tau = PLUG_FRACTION * g * HALF_WIDTH;
+        let pi_c = 0.02 * tau / VISCOSITY;
+        let plug = plug_from_profile(&sample(tau), l0, pi_c);
+        assert!(
+            (plug - tau / g).abs() < 0.5 * l0,
+            "plug {plug} m against {} m",
+            tau / g
+        );
+        let newtonian = plug_from_profile(&sample(0.0), l0, pi_c);
+        assert!(newtonian < l0, "Newtonian profile: plug {newtonian} m");
+        let flat = plug_from_profile(&vec![0.1; bins], l0, pi_c);
+        assert_eq!(flat, bins as f64 * l0);
+    }
 
     #[test]
     fn analytic_profile_is_continuous_and_flat_in_the_plug() {
