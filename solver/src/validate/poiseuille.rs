@@ -26,10 +26,13 @@
 //! eroded from below (at l0 = 5 mm: 4.7 mm from the profile, 0 from the flags,
 //! against 15 mm). It is not noise: per row the particles' shear rates lie
 //! within 10 % of their median (`examples/film_probe.rs`), and the plug's lower
-//! rows really shear at 4-8 times `pi_c`. The harmonic-mean viscosity between
-//! a plug particle and a yielded one is about `2 eta`, so the plug's edge is
-//! sheared as if yielded, and yields. The arithmetic mean (tried, not kept: the
-//! issue and the seed ask for the harmonic one) doubled the plug to 9.5 mm.
+//! rows really shear at 4-8 times `pi_c`. Measured at 5 mm, what changes it:
+//! the pair viscosity (the arithmetic instead of the harmonic mean doubled the
+//! plug to 9.5 mm; not kept: the issue and the seed ask for the harmonic one,
+//! and it stiffened the yielded rows); what does not: the radius of the
+//! velocity gradient (1.2 to 2.1 l0: 3.9-6.1 mm), the Shepard smoothing (6.0 mm
+//! without), the trace of the strain rate (deviatoric: unchanged). The
+//! mechanism is not pinned down.
 //!
 //! Below the yield threshold (`G H <= tau_y`) an ideal Bingham layer stays at
 //! rest; the bi-viscous one creeps at most at `G H^2 / (2 eta_0)` (plug
