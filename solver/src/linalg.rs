@@ -151,6 +151,35 @@ impl Csr {
             x[i] * *yi
         })
     }
+
+    /// Row i of `A x` for D interleaved vectors: component c has the bits of
+    /// `row_dot` on the c-th entries (one pass over the row for all D).
+    #[inline]
+    fn row_dot_multi<const D: usize>(&self, i: usize, x: &[[f64; D]]) -> [f64; D] {
+        let (cols, vals) = self.row(i);
+        let d = self.diag[i];
+        let mut s = x[i].map(|xi| d * xi);
+        for (v, c) in vals.iter().zip(cols) {
+            let xc = &x[*c as usize];
+            for k in 0..D {
+                s[k] += v * xc[k];
+            }
+        }
+        s
+    }
+
+    /// Y = A X for D interleaved vectors.
+    pub fn mul_multi<const D: usize>(&self, x: &[[f64; D]], y: &mut [[f64; D]]) {
+        par::fill(y, |i| self.row_dot_multi(i, x));
+    }
+
+    /// [`Csr::mul_dot`] for D interleaved vectors (same bits per component).
+    fn mul_dot_multi<const D: usize>(&self, x: &[[f64; D]], y: &mut [[f64; D]]) -> [f64; D] {
+        chunked_sum_multi(y, |i, yi| {
+            *yi = self.row_dot_multi(i, x);
+            std::array::from_fn(|k| x[i][k] * yi[k])
+        })
+    }
 }
 
 /// `f(i, &mut out[i])` for every i, returning the sum of what it returns in the
@@ -179,6 +208,63 @@ where
         })
         .collect_into_vec(&mut partial);
     partial.iter().sum()
+}
+
+/// The neutral element that `Iterator::sum` of f64 starts from, so that fused
+/// multi-component sums add their terms exactly as `dot` does.
+#[inline]
+fn sum_start() -> f64 {
+    std::iter::empty::<f64>().sum()
+}
+
+/// Per-component [`dot`] of D interleaved vectors: component c has the bits of
+/// `dot` over the c-th entries.
+fn dot_multi<const D: usize>(a: &[[f64; D]], b: &[[f64; D]]) -> [f64; D] {
+    let chunk_dot = |(x, y): (&[[f64; D]], &[[f64; D]])| {
+        let mut s = [sum_start(); D];
+        for (p, q) in x.iter().zip(y) {
+            for c in 0..D {
+                s[c] += p[c] * q[c];
+            }
+        }
+        s
+    };
+    if a.len() < par::SERIAL_BELOW {
+        return chunk_dot((a, b));
+    }
+    let partial: Vec<[f64; D]> = a
+        .par_chunks(par::CHUNK)
+        .zip(b.par_chunks(par::CHUNK))
+        .map(chunk_dot)
+        .collect();
+    std::array::from_fn(|c| partial.iter().map(|s| s[c]).sum())
+}
+
+/// Per-component [`chunked_sum`]: `f(i, &mut out[i])` returns D terms, summed per
+/// component in the order (and with the bits) of `chunked_sum`.
+fn chunked_sum_multi<const D: usize, F>(out: &mut [[f64; D]], f: F) -> [f64; D]
+where
+    F: Fn(usize, &mut [f64; D]) -> [f64; D] + Sync,
+{
+    let run = |lo: usize, chunk: &mut [[f64; D]]| {
+        let mut s = [0.0; D];
+        for (k, o) in chunk.iter_mut().enumerate() {
+            let t = f(lo + k, o);
+            for c in 0..D {
+                s[c] += t[c];
+            }
+        }
+        s
+    };
+    if out.len() < par::SERIAL_BELOW {
+        return run(0, out);
+    }
+    let mut partial: Vec<[f64; D]> = Vec::new();
+    out.par_chunks_mut(par::CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| run(c * par::CHUNK, chunk))
+        .collect_into_vec(&mut partial);
+    std::array::from_fn(|c| partial.iter().map(|s| s[c]).sum())
 }
 
 /// The IC(0) factor of one diagonal block, with local (block-relative) columns.
@@ -269,6 +355,35 @@ impl IcBlock {
             }
         }
     }
+
+    /// [`IcBlock::apply`] on D interleaved vectors: one pass over the factor
+    /// serves every component, each with the scalar solve's bits.
+    fn apply_multi<const D: usize>(&self, rb: &[[f64; D]], zb: &mut [[f64; D]]) {
+        for i in 0..zb.len() {
+            let (s, e) = (self.ptr[i] as usize, self.ptr[i + 1] as usize);
+            let mut acc = rb[i];
+            for (v, c) in self.val[s..e].iter().zip(&self.col[s..e]) {
+                let zc = zb[*c as usize];
+                for k in 0..D {
+                    acc[k] -= v * zc[k];
+                }
+            }
+            let d = self.diag[i];
+            zb[i] = acc.map(|a| a / d);
+        }
+        for i in (0..zb.len()).rev() {
+            let d = self.diag[i];
+            let zi = zb[i].map(|z| z / d);
+            zb[i] = zi;
+            let (s, e) = (self.ptr[i] as usize, self.ptr[i + 1] as usize);
+            for (v, c) in self.val[s..e].iter().zip(&self.col[s..e]) {
+                let zc = &mut zb[*c as usize];
+                for k in 0..D {
+                    zc[k] -= v * zi[k];
+                }
+            }
+        }
+    }
 }
 
 /// Block incomplete Cholesky IC(0) preconditioner: the rows are cut into fixed
@@ -320,6 +435,26 @@ impl BlockIc {
         let solve = |b: usize, zb: &mut [f64]| {
             let lo = b * par::CHUNK;
             blocks[b].apply(&r[lo..lo + zb.len()], zb);
+        };
+        if n < par::SERIAL_BELOW {
+            for (b, zb) in z[..n].chunks_mut(par::CHUNK).enumerate() {
+                solve(b, zb);
+            }
+        } else {
+            z[..n]
+                .par_chunks_mut(par::CHUNK)
+                .enumerate()
+                .for_each(|(b, zb)| solve(b, zb));
+        }
+    }
+
+    /// [`BlockIc::apply`] on D interleaved vectors (same bits per component).
+    pub fn apply_multi<const D: usize>(&self, r: &[[f64; D]], z: &mut [[f64; D]]) {
+        let n = self.n;
+        let blocks = &self.blocks;
+        let solve = |b: usize, zb: &mut [[f64; D]]| {
+            let lo = b * par::CHUNK;
+            blocks[b].apply_multi(&r[lo..lo + zb.len()], zb);
         };
         if n < par::SERIAL_BELOW {
             for (b, zb) in z[..n].chunks_mut(par::CHUNK).enumerate() {
@@ -398,6 +533,39 @@ impl System {
     }
 }
 
+/// Work vectors of [`Cg::solve_prepared_multi`], D components interleaved per row.
+#[derive(Debug, Clone, Default)]
+pub struct MultiWork<const D: usize> {
+    r: Vec<[f64; D]>,
+    z: Vec<[f64; D]>,
+    p: Vec<[f64; D]>,
+    q: Vec<[f64; D]>,
+    /// One component's right-hand side and solution, where the solve goes
+    /// component by component (multigrid preconditioner).
+    b1: Vec<f64>,
+    x1: Vec<f64>,
+}
+
+/// D systems with one matrix: the right-hand sides and solutions interleaved per
+/// row, with the solver and its work vectors (reused across steps).
+#[derive(Debug, Clone, Default)]
+pub struct MultiSystem<const D: usize> {
+    pub mat: Csr,
+    pub b: Vec<[f64; D]>,
+    pub x: Vec<[f64; D]>,
+    pub cg: Cg,
+    pub work: MultiWork<D>,
+}
+
+impl<const D: usize> MultiSystem<D> {
+    pub fn with_incomplete_cholesky() -> MultiSystem<D> {
+        MultiSystem {
+            cg: Cg::with_incomplete_cholesky(),
+            ..Default::default()
+        }
+    }
+}
+
 /// Dot product in fixed chunks (same bits on any thread count).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let chunk_dot = |(x, y): (&[f64], &[f64])| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
@@ -448,6 +616,164 @@ impl Cg {
             let (r, inv) = (&self.r, &self.inv_diag);
             par::fill(&mut self.z, |i| r[i] * inv[i]);
         }
+    }
+
+    /// z = M^-1 r for D interleaved vectors (block IC(0) or Jacobi), each
+    /// component with the bits of [`Cg::precondition`].
+    fn precondition_multi<const D: usize>(&self, r: &[[f64; D]], z: &mut [[f64; D]]) {
+        if self.incomplete_cholesky {
+            self.ic.apply_multi(r, z);
+        } else {
+            let inv = &self.inv_diag;
+            par::fill(z, |i| std::array::from_fn(|c| r[i][c] * inv[i]));
+        }
+    }
+
+    /// [`Cg::solve_prepared`] for D right-hand sides with the same matrix, solved
+    /// together: one pass over the matrix (and over the IC(0) factor) serves every
+    /// component still iterating. Each component keeps its own CG scalars and
+    /// stops where its own solve would, and its arithmetic is the scalar solve's,
+    /// term for term, so every component has the bits (and iteration count) of
+    /// `solve_prepared` on it alone. The multigrid preconditioner has no
+    /// multi-vector form: there the components are solved one after another.
+    pub fn solve_prepared_multi<const D: usize>(
+        &mut self,
+        a: &Csr,
+        b: &[[f64; D]],
+        x: &mut [[f64; D]],
+        w: &mut MultiWork<D>,
+        tol: f64,
+        max_iter: usize,
+    ) -> [SolveStats; D] {
+        if self.use_mg {
+            return std::array::from_fn(|c| {
+                w.b1.clear();
+                w.b1.extend(b.iter().map(|v| v[c]));
+                w.x1.clear();
+                w.x1.extend(x.iter().map(|v| v[c]));
+                let s = self.solve_prepared(a, &w.b1, &mut w.x1, tol, max_iter);
+                for (v, xc) in x.iter_mut().zip(&w.x1) {
+                    v[c] = *xc;
+                }
+                s
+            });
+        }
+        let n = a.rows();
+        for v in [&mut w.r, &mut w.z, &mut w.p, &mut w.q] {
+            v.resize(n, [0.0; D]);
+        }
+        let b_norm = dot_multi(b, b).map(f64::sqrt);
+        let mut stats = [SolveStats {
+            iterations: 0,
+            relative_residual: 0.0,
+            converged: true,
+        }; D];
+        let mut active = [true; D];
+        for c in 0..D {
+            if n == 0 || b_norm[c] == 0.0 {
+                active[c] = false;
+                x.iter_mut().for_each(|v| v[c] = 0.0);
+            }
+        }
+        if !active.contains(&true) {
+            return stats;
+        }
+        // r = b - A x
+        a.mul_multi(x, &mut w.q);
+        let mut res = {
+            let q = &w.q;
+            chunked_sum_multi(&mut w.r, |i, ri| {
+                std::array::from_fn(|c| {
+                    ri[c] = b[i][c] - q[i][c];
+                    ri[c] * ri[c]
+                })
+            })
+            .map(f64::sqrt)
+        };
+        for c in 0..D {
+            if active[c] && res[c] <= tol * b_norm[c] {
+                active[c] = false;
+                stats[c].relative_residual = res[c] / b_norm[c];
+            }
+        }
+        // the components that iterate (the others' entries are left as they are)
+        let started = active;
+        if !active.contains(&true) {
+            return stats;
+        }
+        self.precondition_multi(&w.r, &mut w.z);
+        w.p.copy_from_slice(&w.z);
+        let mut rz = dot_multi(&w.r, &w.z);
+        let mut it = 0;
+        while it < max_iter {
+            it += 1;
+            let pq = a.mul_dot_multi(&w.p, &mut w.q);
+            let mut alpha = [0.0; D];
+            for c in 0..D {
+                if active[c] {
+                    stats[c].iterations = it;
+                    if pq[c].is_nan() || pq[c] <= 0.0 {
+                        active[c] = false;
+                    } else {
+                        alpha[c] = rz[c] / pq[c];
+                    }
+                }
+            }
+            {
+                let p = &w.p;
+                par::update(x, |i, xi| {
+                    for c in 0..D {
+                        if active[c] {
+                            xi[c] += alpha[c] * p[i][c];
+                        }
+                    }
+                });
+                let q = &w.q;
+                let sums = chunked_sum_multi(&mut w.r, |i, ri| {
+                    std::array::from_fn(|c| {
+                        if active[c] {
+                            ri[c] -= alpha[c] * q[i][c];
+                        }
+                        ri[c] * ri[c]
+                    })
+                });
+                for c in 0..D {
+                    if active[c] {
+                        res[c] = sums[c].sqrt();
+                        if res[c] <= tol * b_norm[c] {
+                            active[c] = false;
+                        }
+                    }
+                }
+            }
+            if !active.contains(&true) {
+                break;
+            }
+            self.precondition_multi(&w.r, &mut w.z);
+            let rz_new = dot_multi(&w.r, &w.z);
+            let mut beta = [0.0; D];
+            for c in 0..D {
+                if active[c] {
+                    beta[c] = rz_new[c] / rz[c];
+                    rz[c] = rz_new[c];
+                }
+            }
+            let z = &w.z;
+            par::update(&mut w.p, |i, pi| {
+                for c in 0..D {
+                    if active[c] {
+                        pi[c] = z[i][c] + beta[c] * pi[c];
+                    }
+                }
+            });
+        }
+        for c in 0..D {
+            if started[c] {
+                stats[c].relative_residual = res[c] / b_norm[c];
+                stats[c].converged = res[c] <= tol * b_norm[c];
+            }
+        }
+        stats
     }
 
     /// Build the preconditioner of `a` (factor or inverse diagonal), for one or
@@ -616,5 +942,55 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(err < 1e-8, "max error {err}");
+    }
+
+    /// The interleaved solve of D right-hand sides gives every component the
+    /// bits and the statistics of its own scalar solve, with components that
+    /// converge at different iterations (and one with b = 0), serial and
+    /// chunked sizes, IC(0) and Jacobi.
+    #[test]
+    fn multi_solve_matches_scalar_solves_bitwise() {
+        for n in [300usize, 9000] {
+            let a = Csr::assemble(n, |i, e| {
+                for j in [i.wrapping_sub(7), i.wrapping_sub(1), i + 1, i + 7] {
+                    if j < n {
+                        e.push((j as u32, -1.0 - 0.1 * ((i + j) % 3) as f64));
+                    }
+                }
+                4.5 + 0.2 * (i % 5) as f64
+            });
+            let rhs = |c: usize, i: usize| match c {
+                0 => (i as f64 * 0.01).sin(),
+                1 => ((i * 7919) % 13) as f64 - 6.0,
+                _ => 0.0,
+            };
+            for ic in [true, false] {
+                let mut cg = if ic {
+                    Cg::with_incomplete_cholesky()
+                } else {
+                    Cg::default()
+                };
+                cg.prepare(&a);
+                let b: Vec<[f64; 3]> = (0..n).map(|i| std::array::from_fn(|c| rhs(c, i))).collect();
+                let mut x: Vec<[f64; 3]> =
+                    (0..n).map(|i| [1e4 * (i % 2) as f64, 0.0, 1.0]).collect();
+                let x0 = x.clone();
+                let mut w = MultiWork::default();
+                let st = cg.solve_prepared_multi(&a, &b, &mut x, &mut w, 1e-10, 500);
+                for c in 0..3 {
+                    let bc: Vec<f64> = b.iter().map(|v| v[c]).collect();
+                    let mut xc: Vec<f64> = x0.iter().map(|v| v[c]).collect();
+                    let s1 = cg.solve_prepared(&a, &bc, &mut xc, 1e-10, 500);
+                    assert_eq!(st[c], s1, "n {n} ic {ic} component {c}");
+                    for i in 0..n {
+                        assert_eq!(x[i][c].to_bits(), xc[i].to_bits(), "n {n} c {c} i {i}");
+                    }
+                }
+                assert!(
+                    st[0].iterations != st[1].iterations && st[2].iterations == 0,
+                    "{st:?}"
+                );
+            }
+        }
     }
 }

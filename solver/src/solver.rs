@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::SimError;
 use crate::inlet::Inlet;
 use crate::kernel::Kernel;
-use crate::linalg::System;
+use crate::linalg::{MultiSystem, System};
 use crate::neighbors::{build_list, sort_by_cell, Grid, GroupCells, NeighborList};
 use crate::observe::{Clusters, Observables, Observer};
 use crate::par;
@@ -93,7 +93,7 @@ pub struct Solver<const D: usize> {
     gdot_smooth: Vec<f64>,
     /// Distance of each fluid particle from the nearest solid surface (m).
     wall_gap: Vec<f64>,
-    visc_sys: System,
+    visc_sys: MultiSystem<D>,
     ppe_sys: System,
     collide_dv: Vec<SVector<f64, D>>,
     pub phase_times: PhaseTimes,
@@ -178,7 +178,7 @@ impl<const D: usize> Solver<D> {
             strain_raw: Vec::new(),
             gdot_smooth: Vec::new(),
             wall_gap: Vec::new(),
-            visc_sys: System::with_incomplete_cholesky(),
+            visc_sys: MultiSystem::with_incomplete_cholesky(),
             ppe_sys: {
                 let mut s = System::with_incomplete_cholesky();
                 s.cg.multigrid_min_rows = PPE_MULTIGRID_MIN_ROWS;

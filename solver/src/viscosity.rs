@@ -45,7 +45,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use crate::kernel::{weight_sq, Kernel};
-use crate::linalg::{SolveStats, System};
+use crate::linalg::{MultiSystem, SolveStats};
 use crate::neighbors::NeighborList;
 use crate::par;
 use crate::particles::Particles;
@@ -200,7 +200,7 @@ pub fn implicit_predict<const D: usize>(
     force: &[SVector<f64, D>],
     after: &[SVector<f64, D>],
     tol: f64,
-    sys: &mut System,
+    sys: &mut MultiSystem<D>,
     u_star: &mut Vec<SVector<f64, D>>,
 ) -> SolveStats {
     let fs = p.fluid_start();
@@ -235,21 +235,32 @@ pub fn implicit_predict<const D: usize>(
         converged: true,
         ..Default::default()
     };
-    let System { mat, b, x, cg } = sys;
-    b.resize(nf, 0.0);
-    x.resize(nf, 0.0);
+    let MultiSystem {
+        mat,
+        b,
+        x,
+        cg,
+        work,
+    } = sys;
+    b.resize(nf, [0.0; D]);
+    x.resize(nf, [0.0; D]);
     // one factorisation serves the D component solves (same matrix)
     cg.prepare(mat);
-    for comp in 0..D {
-        par::fill(b, |f| p.vel[fs + f][comp] + dt * force[f][comp]);
-        // warm start from the right-hand side (the old velocity plus the kick)
-        x.copy_from_slice(b);
-        let s = cg.solve_prepared(mat, b, x, tol, 2000);
+    par::fill(b, |f| {
+        std::array::from_fn(|comp| p.vel[fs + f][comp] + dt * force[f][comp])
+    });
+    // warm start from the right-hand side (the old velocity plus the kick)
+    x.copy_from_slice(b);
+    // the D components iterate together, each as its own solve would
+    let per_comp = cg.solve_prepared_multi(mat, b, x, work, tol, 2000);
+    for s in per_comp {
         stats.iterations += s.iterations;
         stats.relative_residual = stats.relative_residual.max(s.relative_residual);
         stats.converged &= s.converged;
-        for f in 0..nf {
-            u_star[f][comp] = x[f] + dt * after[f][comp];
+    }
+    for f in 0..nf {
+        for comp in 0..D {
+            u_star[f][comp] = x[f][comp] + dt * after[f][comp];
         }
     }
     stats
