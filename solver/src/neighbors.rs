@@ -164,6 +164,73 @@ impl NeighborList {
     pub fn is_empty(&self) -> bool {
         self.index.is_empty()
     }
+
+    /// Into `out`: the entries of this list closer than `radius` at positions
+    /// `pos`, in this list's order, with the padding of [`weight_sq`]: every pair
+    /// with `r2 < radius^2 (1 + 1e-9)` is kept, so an operator that skips the
+    /// pairs whose `weight_sq(r2, radius)` is 0 sees the same terms in the same
+    /// order on `out` as on this list (issue 7: most listed pairs lie outside
+    /// re_n, and the re_n operators visit each of them up to twice a step).
+    /// `scratch` holds per-chunk buffers across steps.
+    ///
+    /// [`weight_sq`]: crate::kernel::weight_sq
+    pub fn filter_within<const D: usize>(
+        &self,
+        pos: &[SVector<f64, D>],
+        radius: f64,
+        scratch: &mut Vec<Vec<u32>>,
+        out: &mut NeighborList,
+    ) {
+        let rows = self.offsets.len().saturating_sub(1);
+        let lim = radius * radius * (1.0 + 1e-9);
+        let n_chunks = rows.div_ceil(par::CHUNK);
+        if scratch.len() < n_chunks {
+            scratch.resize_with(n_chunks, Vec::new);
+        }
+        out.first = self.first;
+        out.cutoff = radius;
+        out.offsets.clear();
+        out.offsets.resize(rows + 1, 0);
+        // per chunk: the kept entries, and each row's count in offsets[r + 1]
+        let keep = |ch: usize, idx: &mut Vec<u32>, counts: &mut [u32]| {
+            idx.clear();
+            let lo = ch * par::CHUNK;
+            for (k, c) in counts.iter_mut().enumerate() {
+                let i = self.first + lo + k;
+                let xi = pos[i];
+                let before = idx.len();
+                for &j in self.of(i) {
+                    if (pos[j as usize] - xi).norm_squared() < lim {
+                        idx.push(j);
+                    }
+                }
+                *c = (idx.len() - before) as u32;
+            }
+        };
+        let counts = &mut out.offsets[1..];
+        if rows < par::SERIAL_BELOW {
+            for (ch, (idx, c)) in scratch[..n_chunks]
+                .iter_mut()
+                .zip(counts.chunks_mut(par::CHUNK))
+                .enumerate()
+            {
+                keep(ch, idx, c);
+            }
+        } else {
+            scratch[..n_chunks]
+                .par_iter_mut()
+                .zip(counts.par_chunks_mut(par::CHUNK))
+                .enumerate()
+                .for_each(|(ch, (idx, c))| keep(ch, idx, c));
+        }
+        for r in 0..rows {
+            out.offsets[r + 1] += out.offsets[r];
+        }
+        out.index.clear();
+        for idx in &scratch[..n_chunks] {
+            out.index.extend_from_slice(idx);
+        }
+    }
 }
 
 /// The three groups' cell ranges.
@@ -292,6 +359,52 @@ mod tests {
                 .map(|j| j as u32)
                 .collect();
             assert_eq!(got, want, "particle {i}");
+        }
+    }
+
+    /// The filtered list holds exactly the entries within the radius (padded as
+    /// `weight_sq`), in the order of the full list.
+    #[test]
+    fn filter_within_keeps_order_and_close_pairs() {
+        let mut p = Particles::<2>::empty();
+        let mut s = 777u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..5000 {
+            p.push_fluid(Vector2::new(rnd(), rnd()), Vector2::zeros());
+        }
+        let grid = Grid::new(Vector2::new(0.0, 0.0), Vector2::new(1.0, 1.0), 0.04);
+        let (perm, fluid) = sort_by_cell(&grid, &p.pos, 0);
+        p.permute_fluid(&perm);
+        let empty = CellRanges {
+            base: 0,
+            start: vec![0; grid.n_cells + 1],
+        };
+        let cells = GroupCells {
+            dummy: empty.clone(),
+            wall: empty,
+            fluid,
+        };
+        let list = build_list(&grid, &cells, &p, &p.pos, 0.04);
+        let mut short = NeighborList::default();
+        let mut scratch = Vec::new();
+        for _ in 0..2 {
+            list.filter_within(&p.pos, 0.025, &mut scratch, &mut short);
+            for i in 0..p.len() {
+                let want: Vec<u32> = list
+                    .of(i)
+                    .iter()
+                    .copied()
+                    .filter(|&j| {
+                        (p.pos[j as usize] - p.pos[i]).norm_squared() < 0.025 * 0.025 * (1.0 + 1e-9)
+                    })
+                    .collect();
+                assert_eq!(short.of(i), &want[..], "particle {i}");
+            }
         }
     }
 }

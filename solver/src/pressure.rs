@@ -54,12 +54,14 @@ pub struct PpeParams {
 
 /// Assemble and solve the PPE at positions `x` with fluid velocities `u_star`
 /// (fluid-indexed). `p.pressure` holds the warm start and receives the result.
+/// `nbr_n` may be `nbr` or its pairs within re_n at `x` (the divergence term).
 /// `surface[r]` marks Dirichlet rows. Returns the solve statistics.
 #[allow(clippy::too_many_arguments)]
 pub fn solve<const D: usize>(
     k: &Kernel,
     p: &mut Particles<D>,
     nbr: &NeighborList,
+    nbr_n: &NeighborList,
     x: &[SVector<f64, D>],
     u_star: &[SVector<f64, D>],
     n_star: &[f64],
@@ -129,7 +131,7 @@ pub fn solve<const D: usize>(
             let xi = x[i];
             let ui = vel(i);
             let mut div = 0.0;
-            for &j in nbr.of(i) {
+            for &j in nbr_n.of(i) {
                 let j = j as usize;
                 let d = x[j] - xi;
                 let r2 = d.norm_squared();

@@ -79,6 +79,12 @@ pub struct Solver<const D: usize> {
     cells: GroupCells,
     walls_sorted: bool,
     nbr: NeighborList,
+    /// The pairs of `nbr` within re_n at the current positions, and at x*: the
+    /// re_n operators (gradients, strain rate, number density) walk these.
+    nbr_n: NeighborList,
+    nbr_n_star: NeighborList,
+    /// Per-chunk buffers of `NeighborList::filter_within`.
+    filter_scratch: Vec<Vec<u32>>,
     x_star: Vec<SVector<f64, D>>,
     u_star: Vec<SVector<f64, D>>,
     grad: Vec<SVector<f64, D>>,
@@ -166,6 +172,9 @@ impl<const D: usize> Solver<D> {
             cells: GroupCells::default(),
             walls_sorted: false,
             nbr: NeighborList::default(),
+            nbr_n: NeighborList::default(),
+            nbr_n_star: NeighborList::default(),
+            filter_scratch: Vec::new(),
             x_star: Vec::new(),
             u_star: Vec::new(),
             grad: Vec::new(),
@@ -364,6 +373,12 @@ impl<const D: usize> Solver<D> {
         let skin = (0.5 * l0).max(2.0 * dt * (vmax + self.gravity.norm() * dt));
         let cutoff = (self.kernel.re_n.max(self.kernel.re_l) + skin).min(self.grid.cell);
         self.nbr = build_list(&self.grid, &self.cells, &self.p, &self.p.pos, cutoff);
+        self.nbr.filter_within(
+            &self.p.pos,
+            self.kernel.re_n,
+            &mut self.filter_scratch,
+            &mut self.nbr_n,
+        );
     }
 
     /// Effective viscosity and unyielded flag from the stored shear rates.
@@ -386,7 +401,7 @@ impl<const D: usize> Solver<D> {
         viscosity::strain_rates(
             &self.kernel,
             &self.p,
-            &self.nbr,
+            &self.nbr_n,
             &self.p.vel[fs..],
             &self.wall_gap,
             self.spec.velocity_gradient == crate::scene::GradientForm::Corrected,
@@ -397,7 +412,7 @@ impl<const D: usize> Solver<D> {
             viscosity::smooth(
                 &self.kernel,
                 &self.p,
-                &self.nbr,
+                &self.nbr_n,
                 &self.strain_raw,
                 &mut rates,
             );
@@ -427,7 +442,7 @@ impl<const D: usize> Solver<D> {
                 pressure::gradient(
                     &self.kernel,
                     &self.p,
-                    &self.nbr,
+                    &self.nbr_n,
                     &self.p.pos,
                     self.spec.pressure_gradient == crate::scene::GradientForm::Corrected,
                     &mut self.visc_after,
@@ -498,12 +513,18 @@ impl<const D: usize> Solver<D> {
         }
 
         self.collide(dt, true);
+        self.nbr.filter_within(
+            &self.x_star,
+            self.kernel.re_n,
+            &mut self.filter_scratch,
+            &mut self.nbr_n_star,
+        );
 
         // 3. number density and PPE at x*
         pressure::number_density(
             &self.kernel,
             &self.p,
-            &self.nbr,
+            &self.nbr_n_star,
             &self.x_star,
             &mut self.n_star,
         );
@@ -522,6 +543,7 @@ impl<const D: usize> Solver<D> {
             &self.kernel,
             &mut self.p,
             &self.nbr,
+            &self.nbr_n_star,
             &self.x_star,
             &self.u_star,
             &self.n_star,
@@ -535,7 +557,7 @@ impl<const D: usize> Solver<D> {
         pressure::gradient(
             &self.kernel,
             &self.p,
-            &self.nbr,
+            &self.nbr_n_star,
             &self.x_star,
             self.spec.pressure_gradient == crate::scene::GradientForm::Corrected,
             &mut self.grad,
