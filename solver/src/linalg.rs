@@ -267,6 +267,10 @@ where
     std::array::from_fn(|c| partial.iter().map(|s| s[c]).sum())
 }
 
+/// Mask of a block-local column (`par::CHUNK` is a power of two).
+const LOCAL: usize = par::CHUNK - 1;
+const _: () = assert!(par::CHUNK.is_power_of_two());
+
 /// The IC(0) factor of one diagonal block, with local (block-relative) columns.
 #[derive(Debug, Clone, Default)]
 struct IcBlock {
@@ -289,17 +293,28 @@ impl IcBlock {
     /// ascending column order as in a sorted merge, so the result has the same
     /// bits as the merge at a fraction of its branches.
     fn factor(&mut self, a: &Csr, lo: usize, hi: usize) {
-        let m = hi - lo;
-        self.ptr.clear();
-        self.ptr.push(0);
-        self.col.clear();
-        self.val.clear();
-        self.diag.clear();
-        self.work.clear();
-        self.work.resize(m, 0.0);
+        debug_assert!(hi - lo <= par::CHUNK);
+        let IcBlock {
+            ptr,
+            col,
+            val,
+            diag,
+            work,
+        } = self;
+        ptr.clear();
+        ptr.push(0);
+        col.clear();
+        val.clear();
+        diag.clear();
+        work.clear();
+        work.resize(par::CHUNK, 0.0);
+        // A view of known length CHUNK: a local column masked by LOCAL (a no-op,
+        // local columns are below the block length <= CHUNK) needs no bounds
+        // check in the inner loop (issue 7: 7 % of the factor's instructions).
+        let work = &mut work[..par::CHUNK];
         for i in lo..hi {
             let (cols, vals) = a.row(i);
-            let start = self.col.len();
+            let start = col.len();
             let mut sq = 0.0;
             for (&j, &aij) in cols.iter().zip(vals) {
                 let j = j as usize;
@@ -310,29 +325,29 @@ impl IcBlock {
                     break;
                 }
                 let jl = j - lo;
-                let (js, je) = (self.ptr[jl] as usize, self.ptr[jl + 1] as usize);
+                let (js, je) = (ptr[jl] as usize, ptr[jl + 1] as usize);
                 let mut sum = 0.0;
-                for (c, v) in self.col[js..je].iter().zip(&self.val[js..je]) {
-                    sum += self.work[*c as usize] * v;
+                for (c, v) in col[js..je].iter().zip(&val[js..je]) {
+                    sum += work[*c as usize & LOCAL] * v;
                 }
-                let l = (aij - sum) / self.diag[jl];
-                self.work[jl] = l;
-                self.col.push(jl as u32);
-                self.val.push(l);
+                let l = (aij - sum) / diag[jl];
+                work[jl] = l;
+                col.push(jl as u32);
+                val.push(l);
             }
-            for q in start..self.col.len() {
-                let v = self.val[q];
+            for q in start..col.len() {
+                let v = val[q];
                 sq += v * v;
-                self.work[self.col[q] as usize] = 0.0;
+                work[col[q] as usize & LOCAL] = 0.0;
             }
             let d = a.diag[i] - sq;
             // A is a diagonally dominant M-matrix, so d > 0; guard anyway.
-            self.diag.push(if d > 1e-12 * a.diag[i].abs() {
+            diag.push(if d > 1e-12 * a.diag[i].abs() {
                 d.sqrt()
             } else {
                 a.diag[i].abs().sqrt().max(1e-150)
             });
-            self.ptr.push(self.col.len() as u32);
+            ptr.push(col.len() as u32);
         }
     }
 

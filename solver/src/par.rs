@@ -40,6 +40,22 @@ where
     (0..n).into_par_iter().map(&f).reduce(|| 0.0, f64::max)
 }
 
+/// Maxima of the two values `f(i)` over `0..n` in one pass (each 0 for n = 0);
+/// each has the bits of [`max`] over its own values.
+pub fn max2<F>(n: usize, f: F) -> (f64, f64)
+where
+    F: Fn(usize) -> (f64, f64) + Sync,
+{
+    let pair_max = |a: (f64, f64), b: (f64, f64)| (a.0.max(b.0), a.1.max(b.1));
+    if n < SERIAL_BELOW {
+        return (0..n).map(f).fold((0.0, 0.0), pair_max);
+    }
+    (0..n)
+        .into_par_iter()
+        .map(&f)
+        .reduce(|| (0.0, 0.0), pair_max)
+}
+
 /// `out[i] = f(i)` for every i, in parallel when large.
 pub fn fill<T, F>(out: &mut [T], f: F)
 where

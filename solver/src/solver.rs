@@ -289,8 +289,11 @@ impl<const D: usize> Solver<D> {
         }
         let fs = self.p.fluid_start();
         let down = self.gravity / g;
-        let top = par::max(nf, |f| -self.p.pos[fs + f].dot(&down));
-        let bottom = par::max(nf, |f| self.p.pos[fs + f].dot(&down));
+        // highest and lowest point along gravity, in one pass
+        let (top, bottom) = par::max2(nf, |f| {
+            let h = self.p.pos[fs + f].dot(&down);
+            (-h, h)
+        });
         let depth = (top + bottom).max(0.0) + self.kernel.l0;
         cw * self.kernel.l0 / (g * depth).sqrt()
     }
