@@ -1,13 +1,23 @@
-//! Arrest of a 2D yield-stress slump (physics.md 3.4): the `slump` scene, a
-//! 0.10 x 0.50 m column (A = 0.05 m2 per unit depth) against a back wall on a
-//! no-slip floor. Lubrication theory: it stops at
+//! Arrest of a 2D yield-stress slump (physics.md 3.4): the `slump` scene's
+//! 0.10 x 0.50 m column (A = 0.05 m2 per unit depth) on a no-slip floor.
+//! Lubrication theory: it stops at
 //! x_f = (3A/2)^(2/3) (rho g / (2 tau_y))^(1/3) with the profile
 //! h = sqrt(2 tau_y (x_f - x)/(rho g)).
 //!
+//! The theory's back boundary is a plane of symmetry (no shear stress). The
+//! built-in scene has a no-slip back wall instead, which holds concrete: at
+//! 5 mm a film stood 0.47 m high on it after 6 s (a layer of
+//! `tau_y / (rho g)` = 4.4 mm can hang on a no-slip wall for ever), and the
+//! run-out was 20 % short. So the case runs the mirrored column (0.20 m wide,
+//! centred on x = 0, fronts at both ends) on the mirrored floor, with no back
+//! wall: the symmetry plane is exact. At 10 mm and beta 0.001 after 20 s that
+//! gave 0.823 m against the back-wall scene's 0.774 m.
+//!
 //! The stop rule of the seed rarely fires here (the bi-viscous "unyielded"
 //! material creeps), so every run ends at a fixed simulated time (`END_TIME`),
-//! and the run-out is the flow distance then. The front speed at the end is
-//! reported so the reader sees how far from arrest the run still is.
+//! and the run-out is the flow distance (of the +x front from the centre) then.
+//! The front speed at the end is reported so the reader sees how far from
+//! arrest the run still is.
 //!
 //! Error: |run-out - x_f| / x_f. `profile_error` is the relative L2 error of the
 //! heights against the arrest shape measured back from the simulated front, on
@@ -16,8 +26,9 @@
 use super::{Meter, Row};
 use crate::{RheologyModel, Scene, Simulation};
 
-/// Fixed end of every slump run (s).
-pub const END_TIME: f64 = 6.0;
+/// Fixed end of every slump run (s): at 10 mm and beta 0.001 the front has
+/// stopped by then (0.8219 m at 18 s, 0.8229 m at 20 s).
+pub const END_TIME: f64 = 20.0;
 /// Quick end time (s).
 pub const QUICK_END_TIME: f64 = 4.0;
 
@@ -58,8 +69,8 @@ pub const QUICK: &[Variant] = &[bingham(0.02, 0.02), bingham(0.02, 0.001)];
 /// Issue threshold on the run-out, at the smallest beta.
 pub const THRESHOLD: f64 = 0.05;
 /// Quick threshold at l0 = 20 mm (4 s): a regression bound, not an accuracy
-/// claim. Measured 8.7 % with the gravity-after split, 15.0 % with the
-/// incremental split (the deposit stops shorter: no extra forcing at the floor).
+/// claim. Measured 14.2 % on the mirrored column (run-out 0.738 m; 15.0 % with
+/// the back wall).
 pub const QUICK_THRESHOLD: f64 = 0.20;
 
 /// Theoretical arrest run-out (m) of a release of area `a` (m2).
@@ -103,8 +114,41 @@ pub fn run(quick: bool, emit: &mut dyn FnMut(Row)) -> Result<(), String> {
     Ok(())
 }
 
-pub fn one(v: Variant, t_end: f64) -> Result<Row, String> {
+/// The built-in `slump` mirrored about its back wall (x = 0): the column
+/// becomes `[-w, w]`, the floor and the end wall are mirrored, the back wall
+/// goes. Everything else (material, time, observation from x = 0) is kept.
+pub fn symmetric_slump() -> Result<Scene, String> {
     let mut scene = Scene::builtin("slump").ok_or("no built-in scene")?;
+    let mirror = |min: &[f64], max: &[f64]| -> (Vec<f64>, Vec<f64>) {
+        let mut a = min.to_vec();
+        let mut b = max.to_vec();
+        a[0] = -max[0];
+        b[0] = -min[0];
+        (a, b)
+    };
+    let mut walls = Vec::new();
+    for w in &scene.walls {
+        if let crate::scene::Solid::Box { min, max } = w {
+            if max[0] <= 0.0 {
+                continue; // the back wall
+            }
+            let (a, b) = mirror(min, max);
+            walls.push(w.clone());
+            walls.push(crate::scene::Solid::Box { min: a, max: b });
+        } else {
+            return Err("the slump scene has a wall that is not a box".into());
+        }
+    }
+    scene.walls = walls;
+    for f in &mut scene.fluid {
+        f.min[0] = -f.max[0];
+    }
+    scene.validate().map_err(|e| e.to_string())?;
+    Ok(scene)
+}
+
+pub fn one(v: Variant, t_end: f64) -> Result<Row, String> {
+    let mut scene = symmetric_slump()?;
     scene.particle_spacing = v.spacing;
     scene.material.beta = v.beta;
     scene.material.model = v.model;
@@ -113,10 +157,11 @@ pub fn one(v: Variant, t_end: f64) -> Result<Row, String> {
     let rho = scene.material.density;
     let tau = scene.material.yield_stress;
     let g = -scene.gravity[1];
+    // the release area of one half (x >= 0), as the theory has it
     let area: f64 = scene
         .fluid
         .iter()
-        .map(|b| (b.max[0] - b.min[0]) * (b.max[1] - b.min[1]))
+        .map(|b| b.max[0] * (b.max[1] - b.min[1]))
         .sum();
     let x_theory = arrest_runout(area, rho, g, tau);
     let mut row = Row::new("slump-arrest", &scene);
@@ -168,4 +213,38 @@ pub fn one(v: Variant, t_end: f64) -> Result<Row, String> {
     row.put("unyielded_fraction_end", o.unyielded_fraction);
     row.put_opt("stop_time_s", o.stop_time_s);
     Ok(row)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The mirrored slump has no back wall, a column centred on x = 0 of twice
+    /// the width, and the floor and the end wall on both sides.
+    #[test]
+    fn symmetric_slump_mirrors_the_column_and_drops_the_back_wall() {
+        let base = Scene::builtin("slump").unwrap();
+        let sym = symmetric_slump().unwrap();
+        assert_eq!(sym.fluid.len(), base.fluid.len());
+        assert_eq!(sym.fluid[0].min[0], -base.fluid[0].max[0]);
+        assert_eq!(sym.fluid[0].max[0], base.fluid[0].max[0]);
+        let boxes: Vec<(Vec<f64>, Vec<f64>)> = sym
+            .walls
+            .iter()
+            .map(|w| match w {
+                crate::scene::Solid::Box { min, max } => (min.clone(), max.clone()),
+                _ => panic!("not a box"),
+            })
+            .collect();
+        // no wall between the column's two halves
+        assert!(boxes
+            .iter()
+            .all(|(a, b)| !(a[0] < 0.0 && b[0] > 0.0 && b[1] > 0.0)));
+        // every wall has its mirror image
+        for (a, b) in &boxes {
+            assert!(boxes
+                .iter()
+                .any(|(c, d)| c[0] == -b[0] && d[0] == -a[0] && c[1] == a[1] && d[1] == b[1]));
+        }
+    }
 }
