@@ -442,6 +442,35 @@ fn water_dam_break_overturning_wave_stays_finite() {
     }
 }
 
+/// KNOWN FAILURE (found by `validate slump-arrest`, 2026-12-15): the mirrored
+/// slump column (0.20 x 0.50 m, no back wall, symmetry plane at x = 0) at
+/// l0 = 5 mm blows up at t = 0.131 s. Near the bottom of the centre line two
+/// particles close in from 0.66 l0 (step 215) to 0.07 l0 (step 227) while the
+/// pressure there climbs from 8 kPa to 120 kPa (hydrostatic: 11 kPa); the next
+/// steps reach 1e3 m/s and 3371 of 4000 particles escape by 1 s. The same
+/// with `dt g` after the viscous solve (not the split); at 10 and 20 mm, and
+/// with the back wall at 5 mm, it does not happen. A collision distance of
+/// 0.7 l0 keeps it finite but a burst still throws concrete 0.2 m
+/// (`examples/blowup_probe.rs` prints the steps). Run with `--ignored`.
+#[test]
+#[ignore = "known instability: mirrored slump at l0 = 5 mm blows up at 0.13 s"]
+fn mirrored_slump_at_5_mm_stays_finite() {
+    let mut s = concrete_mps::validate::slump::symmetric_slump().unwrap();
+    s.particle_spacing = 0.005;
+    s.validate().unwrap();
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("mirrored slump, l0 = 5 mm", &sim);
+    c.tol = 0.02;
+    let mut vmax: f64 = 0.0;
+    while sim.time() < 0.3 {
+        sim.step().unwrap();
+        vmax = vmax.max(sim.observables().max_speed_m_s);
+    }
+    // free fall from the column's top (0.5 m) bounds every speed: 3.1 m/s
+    assert!(vmax < 3.5, "max speed {vmax} m/s");
+    c.check(&sim, 0.0);
+}
+
 /// Stiff plugs: beta = 1e-4 (plug viscosity 1e4 x eta) and eta = 1000 Pa s, at the
 /// Courant-limited (adaptive) step. Everything stays finite and the plug crawls.
 #[test]

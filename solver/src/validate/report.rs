@@ -73,7 +73,7 @@ fn extras(r: &Row) -> String {
             }
             out.push(format!("profile {}", pct(f("profile_error"))));
             if let Some(h) = f("max_height_m") {
-                out.push(format!("height at the back wall {h:.3} m"));
+                out.push(format!("height at the centre {h:.3} m"));
             }
             if let Some(v) = f("front_velocity_end_m_s") {
                 out.push(format!("front speed {:.1} mm/s at end", 1000.0 * v));

@@ -1,0 +1,62 @@
+//! Diagnostic: step a scene to a given step count, then print per step the
+//! fastest particle, the largest pressure and the solver statistics.
+use concrete_mps::{Scene, Simulation};
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let scene = Scene::load(&args[1]).unwrap();
+    let from: u64 = args[2].parse().unwrap();
+    let to: u64 = args[3].parse().unwrap();
+    let mut sim = Simulation::from_scene(&scene).unwrap();
+    while sim.observables().steps < from {
+        sim.step().unwrap();
+    }
+    while sim.observables().steps < to {
+        sim.step().unwrap();
+        let o = sim.observables();
+        let ps = sim.fluid_particles();
+        let fast = ps
+            .iter()
+            .max_by(|a, b| {
+                let sa: f64 = a.velocity.iter().map(|v| v * v).sum();
+                let sb: f64 = b.velocity.iter().map(|v| v * v).sum();
+                sa.partial_cmp(&sb).unwrap()
+            })
+            .unwrap();
+        let pmax = ps.iter().map(|p| p.pressure).fold(0.0, f64::max);
+        let ppos = ps
+            .iter()
+            .max_by(|a, b| a.pressure.partial_cmp(&b.pressure).unwrap())
+            .unwrap();
+        // closest fluid pair near the pressure peak
+        let near: Vec<_> = ps
+            .iter()
+            .filter(|p| {
+                (p.position[0] - ppos.position[0]).abs() < 0.03
+                    && (p.position[1] - ppos.position[1]).abs() < 0.03
+            })
+            .collect();
+        let mut dmin = f64::INFINITY;
+        for a in &near {
+            for b in &near {
+                if a.id < b.id {
+                    let d = ((a.position[0] - b.position[0]).powi(2)
+                        + (a.position[1] - b.position[1]).powi(2))
+                    .sqrt();
+                    dmin = dmin.min(d);
+                }
+            }
+        }
+        let l0 = scene.particle_spacing;
+        println!(
+            "  closest pair near the peak {:.3} l0; peak particle vel ({:.3},{:.3})",
+            dmin / l0,
+            ppos.velocity[0],
+            ppos.velocity[1]
+        );
+        println!(
+            "step {} t {:.5} dt {:.2e} vmax {:.3} at ({:.4},{:.4}) id {} | pmax {:.0} at ({:.4},{:.4}) | ppe {} conv {} res {:?} visc {}",
+            o.steps, o.time_s, o.dt_s, o.max_speed_m_s, fast.position[0], fast.position[1], fast.id,
+            pmax, ppos.position[0], ppos.position[1], o.ppe_iterations, o.ppe_converged, (), o.viscosity_iterations
+        );
+    }
+}
