@@ -447,9 +447,11 @@ fn water_dam_break_overturning_wave_stays_finite() {
 /// l0 = 5 mm blows up at t = 0.131 s. Near the bottom of the centre line two
 /// particles close in from 0.66 l0 (step 215) to 0.07 l0 (step 227) while the
 /// pressure there climbs from 8 kPa to 120 kPa (hydrostatic: 11 kPa); the next
-/// steps reach 1e3 m/s and 3371 of 4000 particles escape by 1 s. The same
-/// with `dt g` after the viscous solve (not the split); at 10 and 20 mm, and
-/// with the back wall at 5 mm, it does not happen. A collision distance of
+/// steps reach 1e3 m/s and 3371 of 4000 particles escape by 1 s. Not the
+/// viscous split (the same with `dt g` after the solve), not the step
+/// (max_dt 3e-4 s: the same at 0.15-0.2 s), not the PPE preconditioner (IC(0)
+/// instead of multigrid: the same). At 10 and 20 mm, and with the back wall
+/// at 5 mm, it does not happen. A collision distance of
 /// 0.7 l0 keeps it finite but a burst still throws concrete 0.2 m
 /// (`examples/blowup_probe.rs` prints the steps). Run with `--ignored`.
 #[test]
