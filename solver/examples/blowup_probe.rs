@@ -36,15 +36,26 @@ fn main() {
             })
             .collect();
         let mut dmin = f64::INFINITY;
+        let mut pair = None;
         for a in &near {
             for b in &near {
                 if a.id < b.id {
                     let d = ((a.position[0] - b.position[0]).powi(2)
                         + (a.position[1] - b.position[1]).powi(2))
                     .sqrt();
-                    dmin = dmin.min(d);
+                    if d < dmin {
+                        dmin = d;
+                        pair = Some((*a, *b));
+                    }
                 }
             }
+        }
+        if let Some((a, b)) = pair {
+            println!(
+                "  pair {} ({:.4},{:.4}) v ({:.3},{:.3}) p {:.0} gdot {:.2} | {} ({:.4},{:.4}) v ({:.3},{:.3}) p {:.0} gdot {:.2}",
+                a.id, a.position[0], a.position[1], a.velocity[0], a.velocity[1], a.pressure, a.shear_rate,
+                b.id, b.position[0], b.position[1], b.velocity[0], b.velocity[1], b.pressure, b.shear_rate
+            );
         }
         let l0 = scene.particle_spacing;
         println!(

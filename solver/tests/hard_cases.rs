@@ -451,7 +451,16 @@ fn water_dam_break_overturning_wave_stays_finite() {
 /// viscous split (the same with `dt g` after the solve), not the step
 /// (max_dt 3e-4 s: the same at 0.15-0.2 s), not the PPE preconditioner (IC(0)
 /// instead of multigrid: the same). At 10 and 20 mm, and with the back wall
-/// at 5 mm, it does not happen. A collision distance of
+/// at 5 mm, it does not happen. What the steps show (`examples/blowup_probe.rs
+/// /tmp/sym5.toml 212 227`): the two halves move apart (u = -0.055 m/s left
+/// of the centre line) while the column falls, so the lattice near the centre
+/// is stretched sideways and squeezed vertically (rows 0.62 l0 apart); a whole
+/// lattice column there (ids 40 apart, all at x = -l0) then reads
+/// `n* < 0.97 n0` and is set to p = 0 inside the fluid, next to 8 kPa. The
+/// pressure jump throws the particles together. The density-based PPE does
+/// not see an anisotropic arrangement of the right density; particle shifting
+/// (Xu et al. 2009; Khayyer et al. 2017 for MPS) is the usual remedy, not
+/// built. A collision distance of
 /// 0.7 l0 keeps it finite but a burst still throws concrete 0.2 m
 /// (`examples/blowup_probe.rs` prints the steps). Run with `--ignored`.
 #[test]
