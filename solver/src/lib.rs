@@ -27,6 +27,7 @@ pub mod error;
 pub mod inlet;
 pub mod kernel;
 pub mod linalg;
+pub mod mem;
 pub mod multigrid;
 pub mod neighbors;
 pub mod observe;

@@ -12,6 +12,7 @@
 
 use rayon::prelude::*;
 
+use crate::mem::vec_bytes;
 use crate::multigrid::Multigrid;
 use crate::par;
 
@@ -66,6 +67,22 @@ impl Csr {
         let r = i % par::CHUNK;
         let (a, b) = (part.ptr[r] as usize, part.ptr[r + 1] as usize);
         (&part.col[a..b], &part.val[a..b])
+    }
+
+    /// Heap bytes of the matrix's buffers (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        vec_bytes(&self.diag)
+            + vec_bytes(&self.parts)
+            + self
+                .parts
+                .iter()
+                .map(|p| {
+                    vec_bytes(&p.ptr)
+                        + vec_bytes(&p.col)
+                        + vec_bytes(&p.val)
+                        + vec_bytes(&p.entries)
+                })
+                .sum::<usize>()
     }
 
     /// Number of stored off-diagonal entries.
@@ -413,6 +430,22 @@ pub struct BlockIc {
 }
 
 impl BlockIc {
+    /// Heap bytes of the factor's buffers (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        vec_bytes(&self.blocks)
+            + self
+                .blocks
+                .iter()
+                .map(|b| {
+                    vec_bytes(&b.ptr)
+                        + vec_bytes(&b.col)
+                        + vec_bytes(&b.val)
+                        + vec_bytes(&b.diag)
+                        + vec_bytes(&b.work)
+                })
+                .sum::<usize>()
+    }
+
     pub fn factor(a: &Csr) -> BlockIc {
         let mut ic = BlockIc::default();
         ic.refactor(a);
@@ -503,6 +536,8 @@ pub struct Cg {
     inv_diag: Vec<f64>,
     /// Use the block IC(0) preconditioner (else Jacobi).
     pub incomplete_cholesky: bool,
+    /// Block IC(0) factor of the matrix: the preconditioner, or the multigrid's
+    /// level-0 smoother.
     ic: BlockIc,
     /// Systems with at least this many rows use the aggregation multigrid
     /// preconditioner instead (`usize::MAX`, the default: never).
@@ -540,6 +575,19 @@ pub struct System {
 }
 
 impl System {
+    /// Heap bytes by part: matrix, b and x, CG work vectors, IC(0) factor,
+    /// multigrid hierarchy.
+    pub fn heap_bytes(&self) -> [(&'static str, usize); 5] {
+        let cg = &self.cg;
+        [
+            ("matrix", self.mat.heap_bytes()),
+            ("b, x", vec_bytes(&self.b) + vec_bytes(&self.x)),
+            ("cg vectors", cg.vector_bytes()),
+            ("ic(0) factor", cg.ic.heap_bytes()),
+            ("multigrid", cg.mg.heap_bytes()),
+        ]
+    }
+
     pub fn with_incomplete_cholesky() -> System {
         System {
             cg: Cg::with_incomplete_cholesky(),
@@ -573,6 +621,35 @@ pub struct MultiSystem<const D: usize> {
 }
 
 impl<const D: usize> MultiSystem<D> {
+    /// Heap bytes by part, as [`System::heap_bytes`] (the interleaved work
+    /// vectors with the CG's own).
+    pub fn heap_bytes(&self) -> [(&'static str, usize); 5] {
+        let (cg, w) = (&self.cg, &self.work);
+        let work = [&w.r, &w.z, &w.p, &w.q]
+            .iter()
+            .map(|v| vec_bytes(v))
+            .sum::<usize>()
+            + vec_bytes(&w.b1)
+            + vec_bytes(&w.x1);
+        [
+            ("matrix", self.mat.heap_bytes()),
+            ("b, x", vec_bytes(&self.b) + vec_bytes(&self.x)),
+            ("cg vectors", cg.vector_bytes() + work),
+            ("ic(0) factor", cg.ic.heap_bytes()),
+            ("multigrid", cg.mg.heap_bytes()),
+        ]
+    }
+
+    /// Exchange the matrix and the IC(0) factor buffers with `other`. Every
+    /// assembly and every [`Cg::prepare`] rebuilds both from scratch, so two
+    /// systems that are never solved at the same time (the viscous step and
+    /// the PPE) can share one set of their largest buffers (issue 7: memory
+    /// per particle); the results do not change.
+    pub fn swap_storage(&mut self, other: &mut System) {
+        std::mem::swap(&mut self.mat, &mut other.mat);
+        std::mem::swap(&mut self.cg.ic, &mut other.cg.ic);
+    }
+
     pub fn with_incomplete_cholesky() -> MultiSystem<D> {
         MultiSystem {
             cg: Cg::with_incomplete_cholesky(),
@@ -596,6 +673,14 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 impl Cg {
+    /// Heap bytes of the work vectors r, z, p, q and the inverse diagonal.
+    fn vector_bytes(&self) -> usize {
+        [&self.r, &self.z, &self.p, &self.q, &self.inv_diag]
+            .iter()
+            .map(|v| vec_bytes(v))
+            .sum()
+    }
+
     pub fn with_incomplete_cholesky() -> Cg {
         Cg {
             incomplete_cholesky: true,
@@ -613,6 +698,12 @@ impl Cg {
         }
     }
 
+    /// Heap bytes of level 0 of the multigrid hierarchy (its smoother,
+    /// aggregation and vectors).
+    pub fn mg_level0_bytes(&self) -> usize {
+        self.mg.level0_bytes()
+    }
+
     /// Levels of the multigrid hierarchy of the last solve (0: not used).
     pub fn multigrid_levels(&self) -> usize {
         if self.use_mg {
@@ -624,7 +715,7 @@ impl Cg {
 
     fn precondition(&mut self, a: &Csr) {
         if self.use_mg {
-            self.mg.apply(a, &self.r, &mut self.z);
+            self.mg.apply(a, &self.ic, &self.r, &mut self.z);
         } else if self.incomplete_cholesky {
             self.ic.apply(&self.r, &mut self.z);
         } else {
@@ -806,7 +897,8 @@ impl Cg {
         }
         self.use_mg = n >= self.multigrid_min_rows;
         if self.use_mg {
-            self.mg.setup(a);
+            // the IC(0) buffers smooth level 0 (one factor of `a` either way)
+            self.mg.setup(a, &mut self.ic);
         } else if self.incomplete_cholesky {
             self.ic.refactor(a);
         } else {

@@ -23,6 +23,7 @@
 //! or sums in fixed order, so the result is bit-identical on any thread count.
 
 use crate::linalg::{BlockIc, Csr};
+use crate::mem::vec_bytes;
 use crate::par;
 
 /// Relative strength threshold of a coupling.
@@ -235,8 +236,8 @@ pub struct Multigrid {
     coarse: Vec<Csr>,
     /// `aggs[l]` maps level l to level l + 1.
     aggs: Vec<Aggregation>,
-    /// Smoother of every level but the coarsest (and of the coarsest when
-    /// `coarsest_by_smoother`).
+    /// Smoother of every level from 1 on but the coarsest (and of the coarsest
+    /// when `coarsest_by_smoother`), level l at l - 1; the caller owns level 0's.
     smoothers: Vec<BlockIc>,
     direct: DenseCholesky,
     /// The coarsest level is too large for the dense factor (coarsening stalled,
@@ -248,13 +249,49 @@ pub struct Multigrid {
 }
 
 impl Multigrid {
+    /// Heap bytes of the hierarchy (capacities): smoothers of the coarse levels, coarse matrices,
+    /// aggregations, dense factor and level vectors.
+    pub fn heap_bytes(&self) -> usize {
+        let aggs: usize = self
+            .aggs
+            .iter()
+            .map(|a| vec_bytes(&a.of) + vec_bytes(&a.ptr) + vec_bytes(&a.rows))
+            .sum();
+        let bufs: usize = self
+            .bufs
+            .iter()
+            .map(|b| vec_bytes(&b.b) + vec_bytes(&b.x) + vec_bytes(&b.r) + vec_bytes(&b.t))
+            .sum();
+        self.smoothers
+            .iter()
+            .map(BlockIc::heap_bytes)
+            .sum::<usize>()
+            + self.coarse.iter().map(Csr::heap_bytes).sum::<usize>()
+            + aggs
+            + bufs
+            + vec_bytes(&self.direct.l)
+    }
+
+    /// Heap bytes of level 0 alone: its aggregation and vectors (its smoother
+    /// is the caller's).
+    pub fn level0_bytes(&self) -> usize {
+        self.aggs.first().map_or(0, |a| {
+            vec_bytes(&a.of) + vec_bytes(&a.ptr) + vec_bytes(&a.rows)
+        }) + self.bufs.first().map_or(0, |b| {
+            vec_bytes(&b.b) + vec_bytes(&b.x) + vec_bytes(&b.r) + vec_bytes(&b.t)
+        })
+    }
+
     /// Number of levels of the last setup (1 = direct solve only).
     pub fn levels(&self) -> usize {
         self.levels
     }
 
     /// Build the hierarchy of `a` (symmetric, positive definite M-matrix).
-    pub fn setup(&mut self, a: &Csr) {
+    /// `level0` receives the smoother of `a` itself: the caller owns that
+    /// factor (a [`crate::linalg::Cg`] keeps its IC(0) buffers there, so one
+    /// factor of the caller's matrix exists whichever preconditioner it uses).
+    pub fn setup(&mut self, a: &Csr, level0: &mut BlockIc) {
         let mut l = 0;
         loop {
             let (n, next) = {
@@ -286,10 +323,7 @@ impl Multigrid {
                 None if n > COARSE_MAX => {
                     // A dense factor of n rows costs n^3 / 3: with a stalled
                     // coarsening at 2e4 rows that was minutes per step.
-                    if self.smoothers.len() <= l {
-                        self.smoothers.push(BlockIc::default());
-                    }
-                    self.smoothers[l].refactor(al);
+                    Self::smoother_mut(&mut self.smoothers, l, level0).refactor(al);
                     self.coarsest_by_smoother = true;
                     self.levels = l + 1;
                     return;
@@ -301,10 +335,7 @@ impl Multigrid {
                     return;
                 }
                 Some(nc) => {
-                    if self.smoothers.len() <= l {
-                        self.smoothers.push(BlockIc::default());
-                    }
-                    self.smoothers[l].refactor(al);
+                    Self::smoother_mut(&mut self.smoothers, l, level0).refactor(al);
                     if self.coarse.len() <= l {
                         self.coarse.push(Csr::default());
                     }
@@ -318,13 +349,31 @@ impl Multigrid {
         }
     }
 
-    /// z = B r, one V-cycle from zero (B symmetric positive definite).
-    pub fn apply(&mut self, a: &Csr, r: &[f64], z: &mut [f64]) {
+    /// The smoother of level l: `level0` for the caller's matrix, else
+    /// `smoothers[l - 1]` (grown on first use).
+    fn smoother_mut<'a>(
+        smoothers: &'a mut Vec<BlockIc>,
+        l: usize,
+        level0: &'a mut BlockIc,
+    ) -> &'a mut BlockIc {
+        if l == 0 {
+            return level0;
+        }
+        if smoothers.len() < l {
+            smoothers.resize_with(l, BlockIc::default);
+        }
+        &mut smoothers[l - 1]
+    }
+
+    /// z = B r, one V-cycle from zero (B symmetric positive definite), with
+    /// `level0` the smoother that [`Multigrid::setup`] factored for `a`.
+    pub fn apply(&mut self, a: &Csr, level0: &BlockIc, r: &[f64], z: &mut [f64]) {
         let n = a.rows();
         self.bufs[0].b[..n].copy_from_slice(&r[..n]);
         let ctx = Ctx {
             coarse: &self.coarse,
             aggs: &self.aggs,
+            level0,
             smoothers: &self.smoothers,
             direct: &self.direct,
             coarsest_by_smoother: self.coarsest_by_smoother,
@@ -339,6 +388,8 @@ impl Multigrid {
 struct Ctx<'a> {
     coarse: &'a [Csr],
     aggs: &'a [Aggregation],
+    /// Smoother of level 0; `smoothers[l - 1]` of level l >= 1.
+    level0: &'a BlockIc,
     smoothers: &'a [BlockIc],
     direct: &'a DenseCholesky,
     coarsest_by_smoother: bool,
@@ -346,6 +397,15 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
+    /// The smoother of level l.
+    fn smoother(&self, l: usize) -> &BlockIc {
+        if l == 0 {
+            self.level0
+        } else {
+            &self.smoothers[l - 1]
+        }
+    }
+
     /// bufs[0].x = B_l bufs[0].b on level l with matrix `a`.
     fn cycle(&self, l: usize, a: &Csr, bufs: &mut [LevelBuf]) {
         let (cur, rest) = match bufs.split_first_mut() {
@@ -354,13 +414,13 @@ impl Ctx<'_> {
         };
         if l + 1 == self.levels {
             if self.coarsest_by_smoother {
-                self.smoothers[l].apply(&cur.b, &mut cur.x);
+                self.smoother(l).apply(&cur.b, &mut cur.x);
             } else {
                 self.direct.solve(&cur.b, &mut cur.x);
             }
             return;
         }
-        let sm = &self.smoothers[l];
+        let sm = self.smoother(l);
         let agg = &self.aggs[l];
         // pre-smoothing from zero: x = M^-1 b
         sm.apply(&cur.b, &mut cur.x);
@@ -411,7 +471,7 @@ mod tests {
         let n = 20_000;
         let a = Csr::assemble(n, |_, _| 2.0);
         let mut mg = Multigrid::default();
-        mg.setup(&a);
+        mg.setup(&a, &mut BlockIc::default());
         assert_eq!(mg.levels(), 1);
         assert!(mg.coarsest_by_smoother);
         assert_eq!(

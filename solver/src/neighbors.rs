@@ -156,6 +156,11 @@ impl NeighborList {
         &self.index[self.offsets[r] as usize..self.offsets[r + 1] as usize]
     }
 
+    /// Heap bytes of the list (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        crate::mem::vec_bytes(&self.offsets) + crate::mem::vec_bytes(&self.index)
+    }
+
     /// Total entries (for statistics).
     pub fn len(&self) -> usize {
         self.index.len()

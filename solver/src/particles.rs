@@ -75,6 +75,22 @@ impl<const D: usize> Particles<D> {
         }
     }
 
+    /// Heap bytes of the particle arrays (capacities), state and derived values.
+    pub fn heap_bytes(&self) -> (usize, usize) {
+        use crate::mem::vec_bytes;
+        let state = vec_bytes(&self.pos)
+            + vec_bytes(&self.vel)
+            + vec_bytes(&self.pressure)
+            + vec_bytes(&self.shear_rate)
+            + vec_bytes(&self.id)
+            + vec_bytes(&self.gate)
+            + vec_bytes(&self.depth);
+        let d = &self.derived;
+        let derived =
+            vec_bytes(&d.viscosity) + vec_bytes(&d.unyielded) + vec_bytes(&d.number_density);
+        (state, derived)
+    }
+
     #[inline]
     pub fn len(&self) -> usize {
         self.pos.len()

@@ -345,6 +345,12 @@ impl Simulation {
         dispatch!(self, s => s.phase_times)
     }
 
+    /// Heap bytes of the solver's per-particle buffers, by name (capacities;
+    /// see `Solver::memory_breakdown`).
+    pub fn memory_breakdown(&self) -> Vec<(String, usize)> {
+        dispatch!(self, s => s.memory_breakdown())
+    }
+
     /// Number of wall + dummy particles.
     pub fn wall_particle_count(&self) -> usize {
         dispatch!(self, s => s.particles().fluid_start())

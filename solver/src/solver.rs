@@ -99,6 +99,8 @@ pub struct Solver<const D: usize> {
     gdot_smooth: Vec<f64>,
     /// Distance of each fluid particle from the nearest solid surface (m).
     wall_gap: Vec<f64>,
+    /// The viscous and the PPE systems; between steps the PPE holds the
+    /// matrix and factor buffers that both use in turn.
     visc_sys: MultiSystem<D>,
     ppe_sys: System,
     collide_dv: Vec<SVector<f64, D>>,
@@ -207,6 +209,57 @@ impl<const D: usize> Solver<D> {
 
     pub fn time(&self) -> f64 {
         self.time
+    }
+
+    /// Heap bytes of every per-particle buffer (capacities), by name (issue 7:
+    /// memory per particle). Allocator overhead and transient buffers of a
+    /// step are not included.
+    pub fn memory_breakdown(&self) -> Vec<(String, usize)> {
+        use crate::mem::vec_bytes;
+        let (state, derived) = self.p.heap_bytes();
+        let mut out: Vec<(String, usize)> = vec![
+            ("particles: state".into(), state),
+            ("particles: derived".into(), derived),
+            (
+                "grid cells".into(),
+                [&self.cells.dummy, &self.cells.wall, &self.cells.fluid]
+                    .iter()
+                    .map(|c| vec_bytes(&c.start))
+                    .sum(),
+            ),
+            ("nbr (full list)".into(), self.nbr.heap_bytes()),
+            ("nbr_n (re_n, x)".into(), self.nbr_n.heap_bytes()),
+            ("nbr_n_star (re_n, x*)".into(), self.nbr_n_star.heap_bytes()),
+            (
+                "filter_scratch".into(),
+                vec_bytes(&self.filter_scratch)
+                    + self.filter_scratch.iter().map(vec_bytes).sum::<usize>(),
+            ),
+            ("x_star".into(), vec_bytes(&self.x_star)),
+            ("u_star".into(), vec_bytes(&self.u_star)),
+            ("grad".into(), vec_bytes(&self.grad)),
+            ("visc_force".into(), vec_bytes(&self.visc_force)),
+            ("visc_after".into(), vec_bytes(&self.visc_after)),
+            ("backup_pos".into(), vec_bytes(&self.backup_pos)),
+            ("backup_vel".into(), vec_bytes(&self.backup_vel)),
+            ("n_star".into(), vec_bytes(&self.n_star)),
+            ("surface".into(), vec_bytes(&self.surface)),
+            ("strain_raw".into(), vec_bytes(&self.strain_raw)),
+            ("gdot_smooth".into(), vec_bytes(&self.gdot_smooth)),
+            ("wall_gap".into(), vec_bytes(&self.wall_gap)),
+            ("collide_dv".into(), vec_bytes(&self.collide_dv)),
+        ];
+        for (k, v) in self.visc_sys.heap_bytes() {
+            out.push((format!("viscous: {k}"), v));
+        }
+        for (k, v) in self.ppe_sys.heap_bytes() {
+            out.push((format!("ppe: {k}"), v));
+        }
+        out.push((
+            "ppe: multigrid level 0 (of the above)".into(),
+            self.ppe_sys.cg.mg_level0_bytes(),
+        ));
+        out
     }
 
     pub fn kernel(&self) -> &Kernel {
@@ -492,6 +545,9 @@ impl<const D: usize> Solver<D> {
         self.measure_shear_rates();
         self.update_rheology_fields();
         self.split_viscous_forces();
+        // The viscous system borrows the PPE's matrix and factor buffers for
+        // its solve and hands them back: one set serves both systems.
+        self.visc_sys.swap_storage(&mut self.ppe_sys);
         let visc_stats = viscosity::implicit_predict(
             &self.kernel,
             &self.p,
@@ -506,6 +562,7 @@ impl<const D: usize> Solver<D> {
             &mut self.visc_sys,
             &mut self.u_star,
         );
+        self.visc_sys.swap_storage(&mut self.ppe_sys);
         let t2 = std::time::Instant::now();
 
         // 2. predicted positions
