@@ -176,17 +176,22 @@ impl NeighborList {
     /// pairs whose `weight_sq(r2, radius)` is 0 sees the same terms in the same
     /// order on `out` as on this list (issue 7: most listed pairs lie outside
     /// re_n, and the re_n operators visit each of them up to twice a step).
-    /// `scratch` holds per-chunk buffers across steps.
+    ///
+    /// Two passes: per chunk of rows, the kept entries as one bit each in
+    /// `scratch` (reused across steps) and the row counts; then the prefix sum
+    /// and the copy of the kept entries straight into `out`, whose buffer is
+    /// sized to the result (issue 7: a per-chunk copy of the kept entries cost
+    /// as much memory as `out` itself).
     ///
     /// [`weight_sq`]: crate::kernel::weight_sq
     pub fn filter_within<const D: usize>(
         &self,
         pos: &[SVector<f64, D>],
         radius: f64,
-        scratch: &mut Vec<Vec<u32>>,
+        scratch: &mut Vec<Vec<u64>>,
         out: &mut NeighborList,
     ) {
-        let rows = self.offsets.len().saturating_sub(1);
+        let rows = self.rows();
         let lim = radius * radius * (1.0 + 1e-9);
         let n_chunks = rows.div_ceil(par::CHUNK);
         if scratch.len() < n_chunks {
@@ -196,45 +201,100 @@ impl NeighborList {
         out.cutoff = radius;
         out.offsets.clear();
         out.offsets.resize(rows + 1, 0);
-        // per chunk: the kept entries, and each row's count in offsets[r + 1]
-        let keep = |ch: usize, idx: &mut Vec<u32>, counts: &mut [u32]| {
-            idx.clear();
+        // pass 1, per chunk: bit k of the mask keeps the chunk's entry k, and
+        // each row's count goes to offsets[r + 1]
+        let mark = |ch: usize, bits: &mut Vec<u64>, counts: &mut [u32]| {
             let lo = ch * par::CHUNK;
+            let e0 = self.offsets[lo] as usize;
+            let e1 = self.offsets[lo + counts.len()] as usize;
+            bits.clear();
+            bits.resize((e1 - e0).div_ceil(64), 0);
             for (k, c) in counts.iter_mut().enumerate() {
                 let i = self.first + lo + k;
                 let xi = pos[i];
-                let before = idx.len();
-                for &j in self.of(i) {
+                let row = self.offsets[lo + k] as usize - e0;
+                let mut kept = 0;
+                for (m, &j) in self.of(i).iter().enumerate() {
                     if (pos[j as usize] - xi).norm_squared() < lim {
-                        idx.push(j);
+                        let b = row + m;
+                        bits[b / 64] |= 1 << (b % 64);
+                        kept += 1;
                     }
                 }
-                *c = (idx.len() - before) as u32;
+                *c = kept;
             }
         };
         let counts = &mut out.offsets[1..];
         if rows < par::SERIAL_BELOW {
-            for (ch, (idx, c)) in scratch[..n_chunks]
+            for (ch, (bits, c)) in scratch[..n_chunks]
                 .iter_mut()
                 .zip(counts.chunks_mut(par::CHUNK))
                 .enumerate()
             {
-                keep(ch, idx, c);
+                mark(ch, bits, c);
             }
         } else {
             scratch[..n_chunks]
                 .par_iter_mut()
                 .zip(counts.par_chunks_mut(par::CHUNK))
                 .enumerate()
-                .for_each(|(ch, (idx, c))| keep(ch, idx, c));
+                .for_each(|(ch, (bits, c))| mark(ch, bits, c));
         }
         for r in 0..rows {
             out.offsets[r + 1] += out.offsets[r];
         }
+        // pass 2: the kept entries of each chunk into its own span of `out`
+        let total = out.offsets[rows] as usize;
         out.index.clear();
-        for idx in &scratch[..n_chunks] {
-            out.index.extend_from_slice(idx);
+        reserve_with_slack(&mut out.index, total);
+        out.index.resize(total, 0);
+        let copy = |ch: usize, dst: &mut [u32]| {
+            let lo = ch * par::CHUNK;
+            let hi = (lo + par::CHUNK).min(rows);
+            let e0 = self.offsets[lo] as usize;
+            let bits = &scratch[ch];
+            let mut w = 0;
+            for (b, &j) in self.index[e0..self.offsets[hi] as usize].iter().enumerate() {
+                if bits[b / 64] >> (b % 64) & 1 != 0 {
+                    dst[w] = j;
+                    w += 1;
+                }
+            }
+        };
+        let mut spans: Vec<&mut [u32]> = Vec::with_capacity(n_chunks);
+        let mut rest = &mut out.index[..];
+        for ch in 0..n_chunks {
+            let lo = ch * par::CHUNK;
+            let hi = (lo + par::CHUNK).min(rows);
+            let len = (out.offsets[hi] - out.offsets[lo]) as usize;
+            let (span, tail) = rest.split_at_mut(len);
+            spans.push(span);
+            rest = tail;
         }
+        if rows < par::SERIAL_BELOW {
+            for (ch, dst) in spans.into_iter().enumerate() {
+                copy(ch, dst);
+            }
+        } else {
+            spans
+                .into_par_iter()
+                .enumerate()
+                .for_each(|(ch, dst)| copy(ch, dst));
+        }
+    }
+
+    /// Number of rows (particles `first..first + rows()`).
+    pub fn rows(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+}
+
+/// Make room for `total` entries in the empty `v`: exactly that plus 1/32
+/// when it must grow (the list sizes drift from step to step; a doubling
+/// `Vec` would hold up to twice the entries, issue 7).
+fn reserve_with_slack(v: &mut Vec<u32>, total: usize) {
+    if v.capacity() < total {
+        v.reserve_exact(total + total / 32);
     }
 }
 
@@ -255,6 +315,24 @@ pub fn build_list<const D: usize>(
     pos: &[SVector<f64, D>],
     cutoff: f64,
 ) -> NeighborList {
+    let mut list = NeighborList::default();
+    build_list_into(grid, cells, p, pos, cutoff, &mut list);
+    list
+}
+
+/// [`build_list`] into the buffers of `out` (its old entries are dropped
+/// first, so the old list, the per-chunk parts and the new list are never all
+/// alive at once).
+pub fn build_list_into<const D: usize>(
+    grid: &Grid<D>,
+    cells: &GroupCells,
+    p: &Particles<D>,
+    pos: &[SVector<f64, D>],
+    cutoff: f64,
+    out: &mut NeighborList,
+) {
+    out.offsets.clear();
+    out.index.clear();
     let first = p.n_dummy;
     let rows = p.len() - first;
     let fs = p.fluid_start();
@@ -307,8 +385,16 @@ pub fn build_list<const D: usize>(
         (0..n_chunks).into_par_iter().map(build_chunk).collect()
     };
     let total: usize = parts.iter().map(|(_, i)| i.len()).sum();
-    let mut offsets = Vec::with_capacity(rows + 1);
-    let mut index = Vec::with_capacity(total);
+    let NeighborList {
+        offsets,
+        index,
+        first: out_first,
+        cutoff: out_cutoff,
+    } = out;
+    *out_first = first;
+    *out_cutoff = cutoff;
+    offsets.reserve_exact(rows + 1);
+    reserve_with_slack(index, total);
     offsets.push(0u32);
     for (counts, idx) in parts {
         for c in counts {
@@ -316,12 +402,6 @@ pub fn build_list<const D: usize>(
             offsets.push(last + c);
         }
         index.extend_from_slice(&idx);
-    }
-    NeighborList {
-        first,
-        offsets,
-        index,
-        cutoff,
     }
 }
 

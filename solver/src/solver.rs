@@ -9,7 +9,7 @@ use crate::error::SimError;
 use crate::inlet::Inlet;
 use crate::kernel::Kernel;
 use crate::linalg::{MultiSystem, System};
-use crate::neighbors::{build_list, sort_by_cell, Grid, GroupCells, NeighborList};
+use crate::neighbors::{build_list_into, sort_by_cell, Grid, GroupCells, NeighborList};
 use crate::observe::{Clusters, Observables, Observer};
 use crate::par;
 use crate::particles::{Particles, NO_GATE};
@@ -79,12 +79,13 @@ pub struct Solver<const D: usize> {
     cells: GroupCells,
     walls_sorted: bool,
     nbr: NeighborList,
-    /// The pairs of `nbr` within re_n at the current positions, and at x*: the
-    /// re_n operators (gradients, strain rate, number density) walk these.
+    /// The pairs of `nbr` within re_n, which the re_n operators (gradients,
+    /// strain rate, number density) walk: at the current positions until the
+    /// viscous prediction, then (rebuilt in the same buffers) at x*. Nothing
+    /// reads the first after the second is built, so one buffer serves both.
     nbr_n: NeighborList,
-    nbr_n_star: NeighborList,
-    /// Per-chunk buffers of `NeighborList::filter_within`.
-    filter_scratch: Vec<Vec<u32>>,
+    /// Per-chunk bit masks of `NeighborList::filter_within`.
+    filter_scratch: Vec<Vec<u64>>,
     x_star: Vec<SVector<f64, D>>,
     u_star: Vec<SVector<f64, D>>,
     grad: Vec<SVector<f64, D>>,
@@ -175,7 +176,6 @@ impl<const D: usize> Solver<D> {
             walls_sorted: false,
             nbr: NeighborList::default(),
             nbr_n: NeighborList::default(),
-            nbr_n_star: NeighborList::default(),
             filter_scratch: Vec::new(),
             x_star: Vec::new(),
             u_star: Vec::new(),
@@ -228,8 +228,7 @@ impl<const D: usize> Solver<D> {
                     .sum(),
             ),
             ("nbr (full list)".into(), self.nbr.heap_bytes()),
-            ("nbr_n (re_n, x)".into(), self.nbr_n.heap_bytes()),
-            ("nbr_n_star (re_n, x*)".into(), self.nbr_n_star.heap_bytes()),
+            ("nbr_n (re_n, x then x*)".into(), self.nbr_n.heap_bytes()),
             (
                 "filter_scratch".into(),
                 vec_bytes(&self.filter_scratch)
@@ -428,7 +427,14 @@ impl<const D: usize> Solver<D> {
         let l0 = self.kernel.l0;
         let skin = (0.5 * l0).max(2.0 * dt * (vmax + self.gravity.norm() * dt));
         let cutoff = (self.kernel.re_n.max(self.kernel.re_l) + skin).min(self.grid.cell);
-        self.nbr = build_list(&self.grid, &self.cells, &self.p, &self.p.pos, cutoff);
+        build_list_into(
+            &self.grid,
+            &self.cells,
+            &self.p,
+            &self.p.pos,
+            cutoff,
+            &mut self.nbr,
+        );
         self.nbr.filter_within(
             &self.p.pos,
             self.kernel.re_n,
@@ -577,14 +583,14 @@ impl<const D: usize> Solver<D> {
             &self.x_star,
             self.kernel.re_n,
             &mut self.filter_scratch,
-            &mut self.nbr_n_star,
+            &mut self.nbr_n,
         );
 
         // 3. number density and PPE at x*
         pressure::number_density(
             &self.kernel,
             &self.p,
-            &self.nbr_n_star,
+            &self.nbr_n,
             &self.x_star,
             &mut self.n_star,
         );
@@ -603,7 +609,7 @@ impl<const D: usize> Solver<D> {
             &self.kernel,
             &mut self.p,
             &self.nbr,
-            &self.nbr_n_star,
+            &self.nbr_n,
             &self.x_star,
             &self.u_star,
             &self.n_star,
@@ -617,7 +623,7 @@ impl<const D: usize> Solver<D> {
         pressure::gradient(
             &self.kernel,
             &self.p,
-            &self.nbr_n_star,
+            &self.nbr_n,
             &self.x_star,
             self.spec.pressure_gradient == crate::scene::GradientForm::Corrected,
             &mut self.grad,
@@ -762,7 +768,7 @@ impl<const D: usize> Solver<D> {
         let vmax = par::max(nf, |f| self.p.vel[fs + f].norm());
         // Main body: largest cluster of fluid particles linked closer than 1.5 l0
         // (neighbour list is from the start of the step; new particles are ignored).
-        let listed = self.nbr.offsets.len().saturating_sub(1) + self.nbr.first;
+        let listed = self.nbr.rows() + self.nbr.first;
         let limit = listed.min(self.p.len());
         let mut front = 0.0;
         if nf > 0 {
