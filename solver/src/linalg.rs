@@ -886,15 +886,6 @@ impl Cg {
     /// more [`Cg::solve_prepared`] calls with the same matrix.
     pub fn prepare(&mut self, a: &Csr) {
         let n = a.rows();
-        for v in [
-            &mut self.r,
-            &mut self.z,
-            &mut self.p,
-            &mut self.q,
-            &mut self.inv_diag,
-        ] {
-            v.resize(n, 0.0);
-        }
         self.use_mg = n >= self.multigrid_min_rows;
         if self.use_mg {
             // the IC(0) buffers smooth level 0 (one factor of `a` either way)
@@ -902,6 +893,7 @@ impl Cg {
         } else if self.incomplete_cholesky {
             self.ic.refactor(a);
         } else {
+            self.inv_diag.resize(n, 0.0);
             par::fill(&mut self.inv_diag, |i| {
                 let d = a.diag[i];
                 if d != 0.0 {
@@ -937,6 +929,11 @@ impl Cg {
         max_iter: usize,
     ) -> SolveStats {
         let n = a.rows();
+        // the scalar work vectors, grown here and not in `prepare`: the
+        // interleaved solve has its own (issue 7: memory per particle)
+        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.q] {
+            v.resize(n, 0.0);
+        }
         let b_norm = dot(b, b).sqrt();
         if n == 0 || b_norm == 0.0 {
             x.iter_mut().for_each(|v| *v = 0.0);

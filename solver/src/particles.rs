@@ -135,6 +135,17 @@ impl<const D: usize> Particles<D> {
         self.next_id = self.next_id.wrapping_add(1);
     }
 
+    /// Release the spare capacity of every array.
+    pub fn shrink_to_fit(&mut self) {
+        self.pos.shrink_to_fit();
+        self.vel.shrink_to_fit();
+        self.pressure.shrink_to_fit();
+        self.shear_rate.shrink_to_fit();
+        self.id.shrink_to_fit();
+        self.gate.shrink_to_fit();
+        self.depth.shrink_to_fit();
+    }
+
     /// Keep only the particles for which `keep(i)` holds (order and layout preserved).
     pub fn retain(&mut self, keep: impl Fn(usize) -> bool) {
         let flags: Vec<bool> = (0..self.len()).map(keep).collect();

@@ -88,12 +88,14 @@ pub struct Solver<const D: usize> {
     filter_scratch: Vec<Vec<u64>>,
     x_star: Vec<SVector<f64, D>>,
     u_star: Vec<SVector<f64, D>>,
+    /// Pressure gradient of the correction; `collide` borrows the buffer for
+    /// its velocity changes (never needed at once).
     grad: Vec<SVector<f64, D>>,
-    /// Acceleration through the implicit viscous operator, and the one added after it.
+    /// Acceleration through the implicit viscous operator, and the one added
+    /// after it; from the correction on, the buffers keep the fluid positions
+    /// and velocities of the step's start (to undo a step that goes non-finite).
     visc_force: Vec<SVector<f64, D>>,
     visc_after: Vec<SVector<f64, D>>,
-    backup_pos: Vec<SVector<f64, D>>,
-    backup_vel: Vec<SVector<f64, D>>,
     n_star: Vec<f64>,
     surface: Vec<bool>,
     strain_raw: Vec<SMatrix<f64, D, D>>,
@@ -104,7 +106,6 @@ pub struct Solver<const D: usize> {
     /// matrix and factor buffers that both use in turn.
     visc_sys: MultiSystem<D>,
     ppe_sys: System,
-    collide_dv: Vec<SVector<f64, D>>,
     pub phase_times: PhaseTimes,
 }
 
@@ -161,7 +162,12 @@ impl<const D: usize> Solver<D> {
             domain_lo: built.domain_lo,
             domain_hi: built.domain_hi,
             tracer_ids: built.tracer_ids,
-            p: built.particles,
+            p: {
+                // setup pushed them one by one: drop the doubling's spare room
+                let mut p = built.particles;
+                p.shrink_to_fit();
+                p
+            },
             time: 0.0,
             steps: 0,
             dt: 0.0,
@@ -182,8 +188,6 @@ impl<const D: usize> Solver<D> {
             grad: Vec::new(),
             visc_force: Vec::new(),
             visc_after: Vec::new(),
-            backup_pos: Vec::new(),
-            backup_vel: Vec::new(),
             n_star: Vec::new(),
             surface: Vec::new(),
             strain_raw: Vec::new(),
@@ -195,7 +199,6 @@ impl<const D: usize> Solver<D> {
                 s.cg.multigrid_min_rows = PPE_MULTIGRID_MIN_ROWS;
                 s
             },
-            collide_dv: Vec::new(),
             phase_times: PhaseTimes::default(),
         };
         solver.open_due_gates();
@@ -236,17 +239,20 @@ impl<const D: usize> Solver<D> {
             ),
             ("x_star".into(), vec_bytes(&self.x_star)),
             ("u_star".into(), vec_bytes(&self.u_star)),
-            ("grad".into(), vec_bytes(&self.grad)),
-            ("visc_force".into(), vec_bytes(&self.visc_force)),
-            ("visc_after".into(), vec_bytes(&self.visc_after)),
-            ("backup_pos".into(), vec_bytes(&self.backup_pos)),
-            ("backup_vel".into(), vec_bytes(&self.backup_vel)),
+            ("grad (and collide's dv)".into(), vec_bytes(&self.grad)),
+            (
+                "visc_force (and backup pos)".into(),
+                vec_bytes(&self.visc_force),
+            ),
+            (
+                "visc_after (and backup vel)".into(),
+                vec_bytes(&self.visc_after),
+            ),
             ("n_star".into(), vec_bytes(&self.n_star)),
             ("surface".into(), vec_bytes(&self.surface)),
             ("strain_raw".into(), vec_bytes(&self.strain_raw)),
             ("gdot_smooth".into(), vec_bytes(&self.gdot_smooth)),
             ("wall_gap".into(), vec_bytes(&self.wall_gap)),
-            ("collide_dv".into(), vec_bytes(&self.collide_dv)),
         ];
         for (k, v) in self.visc_sys.heap_bytes() {
             out.push((format!("viscous: {k}"), v));
@@ -511,6 +517,7 @@ impl<const D: usize> Solver<D> {
                 );
                 let inv_rho = 1.0 / self.material.density;
                 self.visc_force.clear();
+                self.visc_force.reserve_exact(nf);
                 for a in &mut self.visc_after {
                     *a *= inv_rho;
                     self.visc_force.push(g - *a);
@@ -628,11 +635,14 @@ impl<const D: usize> Solver<D> {
             self.spec.pressure_gradient == crate::scene::GradientForm::Corrected,
             &mut self.grad,
         );
-        // Kept to undo a step that goes non-finite; buffers reused across steps.
-        self.backup_pos.clear();
-        self.backup_pos.extend_from_slice(&self.p.pos[fs..]);
-        self.backup_vel.clear();
-        self.backup_vel.extend_from_slice(&self.p.vel[fs..]);
+        // Kept to undo a step that goes non-finite, in the buffers of the
+        // viscous forces (not read after the viscous solve).
+        let mut backup_pos = std::mem::take(&mut self.visc_force);
+        let mut backup_vel = std::mem::take(&mut self.visc_after);
+        backup_pos.clear();
+        backup_pos.extend_from_slice(&self.p.pos[fs..]);
+        backup_vel.clear();
+        backup_vel.extend_from_slice(&self.p.vel[fs..]);
         for f in 0..nf {
             let du = -self.grad[f] * (dt / rho);
             self.p.vel[fs + f] = self.u_star[f] + du;
@@ -650,8 +660,12 @@ impl<const D: usize> Solver<D> {
                 .all(|v| v.is_finite())
         });
         if bad {
-            self.p.pos[fs..].copy_from_slice(&self.backup_pos);
-            self.p.vel[fs..].copy_from_slice(&self.backup_vel);
+            self.p.pos[fs..].copy_from_slice(&backup_pos);
+            self.p.vel[fs..].copy_from_slice(&backup_vel);
+        }
+        self.visc_force = backup_pos;
+        self.visc_after = backup_vel;
+        if bad {
             return Err(SimError::Diverged {
                 time: self.time,
                 reason: "a particle position or velocity became non-finite".into(),
@@ -698,7 +712,8 @@ impl<const D: usize> Solver<D> {
         } else {
             (&self.p.pos, &self.p.vel[fs..])
         };
-        let mut dv = std::mem::take(&mut self.collide_dv);
+        // `grad` is free here: not yet computed (predicted), or already applied
+        let mut dv = std::mem::take(&mut self.grad);
         dv.resize(nf, SVector::zeros());
         par::fill(&mut dv, |f| {
             let i = fs + f;
@@ -738,7 +753,7 @@ impl<const D: usize> Solver<D> {
                 }
             }
         }
-        self.collide_dv = dv;
+        self.grad = dv;
     }
 
     fn emit(&mut self, dt: f64) {
