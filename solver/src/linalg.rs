@@ -48,11 +48,24 @@ where
     *diag = row(i, &mut out.entries);
     // sorted columns: the incomplete Cholesky factor needs them
     out.entries.sort_unstable_by_key(|e| e.0);
+    grow_by_eighth(&mut out.col, out.entries.len());
+    grow_by_eighth(&mut out.val, out.entries.len());
     for &(c, v) in &out.entries {
         out.col.push(c);
         out.val.push(v);
     }
     out.ptr.push(out.col.len() as u32);
+}
+
+/// Room for `more` further entries in `v`, growing by an eighth instead of
+/// doubling: the chunk buffers live across steps, so the doubling's spare room
+/// (a third of the matrix on average) would be kept for good (issue 7).
+#[inline]
+fn grow_by_eighth<T>(v: &mut Vec<T>, more: usize) {
+    let need = v.len() + more;
+    if v.capacity() < need {
+        v.reserve_exact(more + need / 8);
+    }
 }
 
 impl Csr {
