@@ -75,6 +75,22 @@ impl<const D: usize> Particles<D> {
         }
     }
 
+    /// Heap bytes of the particle arrays (capacities), state and derived values.
+    pub fn heap_bytes(&self) -> (usize, usize) {
+        use crate::mem::vec_bytes;
+        let state = vec_bytes(&self.pos)
+            + vec_bytes(&self.vel)
+            + vec_bytes(&self.pressure)
+            + vec_bytes(&self.shear_rate)
+            + vec_bytes(&self.id)
+            + vec_bytes(&self.gate)
+            + vec_bytes(&self.depth);
+        let d = &self.derived;
+        let derived =
+            vec_bytes(&d.viscosity) + vec_bytes(&d.unyielded) + vec_bytes(&d.number_density);
+        (state, derived)
+    }
+
     #[inline]
     pub fn len(&self) -> usize {
         self.pos.len()
@@ -117,6 +133,17 @@ impl<const D: usize> Particles<D> {
         self.gate.push(NO_GATE);
         self.depth.push(0.0);
         self.next_id = self.next_id.wrapping_add(1);
+    }
+
+    /// Release the spare capacity of every array.
+    pub fn shrink_to_fit(&mut self) {
+        self.pos.shrink_to_fit();
+        self.vel.shrink_to_fit();
+        self.pressure.shrink_to_fit();
+        self.shear_rate.shrink_to_fit();
+        self.id.shrink_to_fit();
+        self.gate.shrink_to_fit();
+        self.depth.shrink_to_fit();
     }
 
     /// Keep only the particles for which `keep(i)` holds (order and layout preserved).

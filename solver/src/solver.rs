@@ -9,7 +9,7 @@ use crate::error::SimError;
 use crate::inlet::Inlet;
 use crate::kernel::Kernel;
 use crate::linalg::{MultiSystem, System};
-use crate::neighbors::{build_list, sort_by_cell, Grid, GroupCells, NeighborList};
+use crate::neighbors::{build_list_into, sort_by_cell, Grid, GroupCells, NeighborList};
 use crate::observe::{Clusters, Observables, Observer};
 use crate::par;
 use crate::particles::{Particles, NO_GATE};
@@ -79,29 +79,33 @@ pub struct Solver<const D: usize> {
     cells: GroupCells,
     walls_sorted: bool,
     nbr: NeighborList,
-    /// The pairs of `nbr` within re_n at the current positions, and at x*: the
-    /// re_n operators (gradients, strain rate, number density) walk these.
+    /// The pairs of `nbr` within re_n, which the re_n operators (gradients,
+    /// strain rate, number density) walk: at the current positions until the
+    /// viscous prediction, then (rebuilt in the same buffers) at x*. Nothing
+    /// reads the first after the second is built, so one buffer serves both.
     nbr_n: NeighborList,
-    nbr_n_star: NeighborList,
-    /// Per-chunk buffers of `NeighborList::filter_within`.
-    filter_scratch: Vec<Vec<u32>>,
+    /// Per-chunk bit masks of `NeighborList::filter_within`.
+    filter_scratch: Vec<Vec<u64>>,
     x_star: Vec<SVector<f64, D>>,
     u_star: Vec<SVector<f64, D>>,
+    /// Pressure gradient of the correction; `collide` borrows the buffer for
+    /// its velocity changes (never needed at once).
     grad: Vec<SVector<f64, D>>,
-    /// Acceleration through the implicit viscous operator, and the one added after it.
+    /// Acceleration through the implicit viscous operator, and the one added
+    /// after it; from the correction on, the buffers keep the fluid positions
+    /// and velocities of the step's start (to undo a step that goes non-finite).
     visc_force: Vec<SVector<f64, D>>,
     visc_after: Vec<SVector<f64, D>>,
-    backup_pos: Vec<SVector<f64, D>>,
-    backup_vel: Vec<SVector<f64, D>>,
     n_star: Vec<f64>,
     surface: Vec<bool>,
     strain_raw: Vec<SMatrix<f64, D, D>>,
     gdot_smooth: Vec<f64>,
     /// Distance of each fluid particle from the nearest solid surface (m).
     wall_gap: Vec<f64>,
+    /// The viscous and the PPE systems; between steps the PPE holds the
+    /// matrix and factor buffers that both use in turn.
     visc_sys: MultiSystem<D>,
     ppe_sys: System,
-    collide_dv: Vec<SVector<f64, D>>,
     pub phase_times: PhaseTimes,
 }
 
@@ -158,7 +162,12 @@ impl<const D: usize> Solver<D> {
             domain_lo: built.domain_lo,
             domain_hi: built.domain_hi,
             tracer_ids: built.tracer_ids,
-            p: built.particles,
+            p: {
+                // setup pushed them one by one: drop the doubling's spare room
+                let mut p = built.particles;
+                p.shrink_to_fit();
+                p
+            },
             time: 0.0,
             steps: 0,
             dt: 0.0,
@@ -173,15 +182,12 @@ impl<const D: usize> Solver<D> {
             walls_sorted: false,
             nbr: NeighborList::default(),
             nbr_n: NeighborList::default(),
-            nbr_n_star: NeighborList::default(),
             filter_scratch: Vec::new(),
             x_star: Vec::new(),
             u_star: Vec::new(),
             grad: Vec::new(),
             visc_force: Vec::new(),
             visc_after: Vec::new(),
-            backup_pos: Vec::new(),
-            backup_vel: Vec::new(),
             n_star: Vec::new(),
             surface: Vec::new(),
             strain_raw: Vec::new(),
@@ -193,7 +199,6 @@ impl<const D: usize> Solver<D> {
                 s.cg.multigrid_min_rows = PPE_MULTIGRID_MIN_ROWS;
                 s
             },
-            collide_dv: Vec::new(),
             phase_times: PhaseTimes::default(),
         };
         solver.open_due_gates();
@@ -207,6 +212,59 @@ impl<const D: usize> Solver<D> {
 
     pub fn time(&self) -> f64 {
         self.time
+    }
+
+    /// Heap bytes of every per-particle buffer (capacities), by name (issue 7:
+    /// memory per particle). Allocator overhead and transient buffers of a
+    /// step are not included.
+    pub fn memory_breakdown(&self) -> Vec<(String, usize)> {
+        use crate::mem::vec_bytes;
+        let (state, derived) = self.p.heap_bytes();
+        let mut out: Vec<(String, usize)> = vec![
+            ("particles: state".into(), state),
+            ("particles: derived".into(), derived),
+            (
+                "grid cells".into(),
+                [&self.cells.dummy, &self.cells.wall, &self.cells.fluid]
+                    .iter()
+                    .map(|c| vec_bytes(&c.start))
+                    .sum(),
+            ),
+            ("nbr (full list)".into(), self.nbr.heap_bytes()),
+            ("nbr_n (re_n, x then x*)".into(), self.nbr_n.heap_bytes()),
+            (
+                "filter_scratch".into(),
+                vec_bytes(&self.filter_scratch)
+                    + self.filter_scratch.iter().map(vec_bytes).sum::<usize>(),
+            ),
+            ("x_star".into(), vec_bytes(&self.x_star)),
+            ("u_star".into(), vec_bytes(&self.u_star)),
+            ("grad (and collide's dv)".into(), vec_bytes(&self.grad)),
+            (
+                "visc_force (and backup pos)".into(),
+                vec_bytes(&self.visc_force),
+            ),
+            (
+                "visc_after (and backup vel)".into(),
+                vec_bytes(&self.visc_after),
+            ),
+            ("n_star".into(), vec_bytes(&self.n_star)),
+            ("surface".into(), vec_bytes(&self.surface)),
+            ("strain_raw".into(), vec_bytes(&self.strain_raw)),
+            ("gdot_smooth".into(), vec_bytes(&self.gdot_smooth)),
+            ("wall_gap".into(), vec_bytes(&self.wall_gap)),
+        ];
+        for (k, v) in self.visc_sys.heap_bytes() {
+            out.push((format!("viscous: {k}"), v));
+        }
+        for (k, v) in self.ppe_sys.heap_bytes() {
+            out.push((format!("ppe: {k}"), v));
+        }
+        out.push((
+            "ppe: multigrid level 0 (of the above)".into(),
+            self.ppe_sys.cg.mg_level0_bytes(),
+        ));
+        out
     }
 
     pub fn kernel(&self) -> &Kernel {
@@ -375,7 +433,14 @@ impl<const D: usize> Solver<D> {
         let l0 = self.kernel.l0;
         let skin = (0.5 * l0).max(2.0 * dt * (vmax + self.gravity.norm() * dt));
         let cutoff = (self.kernel.re_n.max(self.kernel.re_l) + skin).min(self.grid.cell);
-        self.nbr = build_list(&self.grid, &self.cells, &self.p, &self.p.pos, cutoff);
+        build_list_into(
+            &self.grid,
+            &self.cells,
+            &self.p,
+            &self.p.pos,
+            cutoff,
+            &mut self.nbr,
+        );
         self.nbr.filter_within(
             &self.p.pos,
             self.kernel.re_n,
@@ -452,6 +517,7 @@ impl<const D: usize> Solver<D> {
                 );
                 let inv_rho = 1.0 / self.material.density;
                 self.visc_force.clear();
+                self.visc_force.reserve_exact(nf);
                 for a in &mut self.visc_after {
                     *a *= inv_rho;
                     self.visc_force.push(g - *a);
@@ -492,6 +558,9 @@ impl<const D: usize> Solver<D> {
         self.measure_shear_rates();
         self.update_rheology_fields();
         self.split_viscous_forces();
+        // The viscous system borrows the PPE's matrix and factor buffers for
+        // its solve and hands them back: one set serves both systems.
+        self.visc_sys.swap_storage(&mut self.ppe_sys);
         let visc_stats = viscosity::implicit_predict(
             &self.kernel,
             &self.p,
@@ -506,6 +575,7 @@ impl<const D: usize> Solver<D> {
             &mut self.visc_sys,
             &mut self.u_star,
         );
+        self.visc_sys.swap_storage(&mut self.ppe_sys);
         let t2 = std::time::Instant::now();
 
         // 2. predicted positions
@@ -520,14 +590,14 @@ impl<const D: usize> Solver<D> {
             &self.x_star,
             self.kernel.re_n,
             &mut self.filter_scratch,
-            &mut self.nbr_n_star,
+            &mut self.nbr_n,
         );
 
         // 3. number density and PPE at x*
         pressure::number_density(
             &self.kernel,
             &self.p,
-            &self.nbr_n_star,
+            &self.nbr_n,
             &self.x_star,
             &mut self.n_star,
         );
@@ -546,7 +616,7 @@ impl<const D: usize> Solver<D> {
             &self.kernel,
             &mut self.p,
             &self.nbr,
-            &self.nbr_n_star,
+            &self.nbr_n,
             &self.x_star,
             &self.u_star,
             &self.n_star,
@@ -560,16 +630,19 @@ impl<const D: usize> Solver<D> {
         pressure::gradient(
             &self.kernel,
             &self.p,
-            &self.nbr_n_star,
+            &self.nbr_n,
             &self.x_star,
             self.spec.pressure_gradient == crate::scene::GradientForm::Corrected,
             &mut self.grad,
         );
-        // Kept to undo a step that goes non-finite; buffers reused across steps.
-        self.backup_pos.clear();
-        self.backup_pos.extend_from_slice(&self.p.pos[fs..]);
-        self.backup_vel.clear();
-        self.backup_vel.extend_from_slice(&self.p.vel[fs..]);
+        // Kept to undo a step that goes non-finite, in the buffers of the
+        // viscous forces (not read after the viscous solve).
+        let mut backup_pos = std::mem::take(&mut self.visc_force);
+        let mut backup_vel = std::mem::take(&mut self.visc_after);
+        backup_pos.clear();
+        backup_pos.extend_from_slice(&self.p.pos[fs..]);
+        backup_vel.clear();
+        backup_vel.extend_from_slice(&self.p.vel[fs..]);
         for f in 0..nf {
             let du = -self.grad[f] * (dt / rho);
             self.p.vel[fs + f] = self.u_star[f] + du;
@@ -587,8 +660,12 @@ impl<const D: usize> Solver<D> {
                 .all(|v| v.is_finite())
         });
         if bad {
-            self.p.pos[fs..].copy_from_slice(&self.backup_pos);
-            self.p.vel[fs..].copy_from_slice(&self.backup_vel);
+            self.p.pos[fs..].copy_from_slice(&backup_pos);
+            self.p.vel[fs..].copy_from_slice(&backup_vel);
+        }
+        self.visc_force = backup_pos;
+        self.visc_after = backup_vel;
+        if bad {
             return Err(SimError::Diverged {
                 time: self.time,
                 reason: "a particle position or velocity became non-finite".into(),
@@ -635,7 +712,8 @@ impl<const D: usize> Solver<D> {
         } else {
             (&self.p.pos, &self.p.vel[fs..])
         };
-        let mut dv = std::mem::take(&mut self.collide_dv);
+        // `grad` is free here: not yet computed (predicted), or already applied
+        let mut dv = std::mem::take(&mut self.grad);
         dv.resize(nf, SVector::zeros());
         par::fill(&mut dv, |f| {
             let i = fs + f;
@@ -675,7 +753,7 @@ impl<const D: usize> Solver<D> {
                 }
             }
         }
-        self.collide_dv = dv;
+        self.grad = dv;
     }
 
     fn emit(&mut self, dt: f64) {
@@ -705,7 +783,7 @@ impl<const D: usize> Solver<D> {
         let vmax = par::max(nf, |f| self.p.vel[fs + f].norm());
         // Main body: largest cluster of fluid particles linked closer than 1.5 l0
         // (neighbour list is from the start of the step; new particles are ignored).
-        let listed = self.nbr.offsets.len().saturating_sub(1) + self.nbr.first;
+        let listed = self.nbr.rows() + self.nbr.first;
         let limit = listed.min(self.p.len());
         let mut front = 0.0;
         if nf > 0 {
