@@ -491,42 +491,18 @@ impl BlockIc {
 
     /// z = (L L^T)^-1 r, block by block.
     pub fn apply(&self, r: &[f64], z: &mut [f64]) {
-        let n = self.n;
         let blocks = &self.blocks;
-        let solve = |b: usize, zb: &mut [f64]| {
-            let lo = b * par::CHUNK;
-            blocks[b].apply(&r[lo..lo + zb.len()], zb);
-        };
-        if n < par::SERIAL_BELOW {
-            for (b, zb) in z[..n].chunks_mut(par::CHUNK).enumerate() {
-                solve(b, zb);
-            }
-        } else {
-            z[..n]
-                .par_chunks_mut(par::CHUNK)
-                .enumerate()
-                .for_each(|(b, zb)| solve(b, zb));
-        }
+        for_each_block(self.n, z, |b, lo, zb| {
+            blocks[b].apply(&r[lo..lo + zb.len()], zb)
+        });
     }
 
     /// [`BlockIc::apply`] on D interleaved vectors (same bits per component).
     pub fn apply_multi<const D: usize>(&self, r: &[[f64; D]], z: &mut [[f64; D]]) {
-        let n = self.n;
         let blocks = &self.blocks;
-        let solve = |b: usize, zb: &mut [[f64; D]]| {
-            let lo = b * par::CHUNK;
-            blocks[b].apply_multi(&r[lo..lo + zb.len()], zb);
-        };
-        if n < par::SERIAL_BELOW {
-            for (b, zb) in z[..n].chunks_mut(par::CHUNK).enumerate() {
-                solve(b, zb);
-            }
-        } else {
-            z[..n]
-                .par_chunks_mut(par::CHUNK)
-                .enumerate()
-                .for_each(|(b, zb)| solve(b, zb));
-        }
+        for_each_block(self.n, z, |b, lo, zb| {
+            blocks[b].apply_multi(&r[lo..lo + zb.len()], zb)
+        });
     }
 }
 
@@ -1009,6 +985,22 @@ impl Cg {
             relative_residual: res / b_norm,
             converged: res <= tol * b_norm,
         }
+    }
+}
+
+/// Run `solve(block, first_row, rows)` on the `par::CHUNK`-row blocks of
+/// `z[..n]`: serially below `par::SERIAL_BELOW` rows, else on the rayon pool.
+/// The blocks are independent, so the result does not depend on the threads.
+fn for_each_block<T: Send>(n: usize, z: &mut [T], solve: impl Fn(usize, usize, &mut [T]) + Sync) {
+    if n < par::SERIAL_BELOW {
+        for (b, zb) in z[..n].chunks_mut(par::CHUNK).enumerate() {
+            solve(b, b * par::CHUNK, zb);
+        }
+    } else {
+        z[..n]
+            .par_chunks_mut(par::CHUNK)
+            .enumerate()
+            .for_each(|(b, zb)| solve(b, b * par::CHUNK, zb));
     }
 }
 

@@ -410,20 +410,21 @@ mod tests {
     use super::*;
     use nalgebra::Vector2;
 
-    #[test]
-    fn list_matches_brute_force() {
+    /// `n` fluid particles at pseudo-random places in the unit square (seed
+    /// `seed`), sorted by the cells of size `h`, and their neighbour list within `h`.
+    fn random_cloud(n: usize, seed: u64, h: f64) -> (Particles<2>, NeighborList) {
         let mut p = Particles::<2>::empty();
-        let mut s = 12345u64;
+        let mut s = seed;
         let mut rnd = || {
             s = s
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
-        for _ in 0..500 {
+        for _ in 0..n {
             p.push_fluid(Vector2::new(rnd(), rnd()), Vector2::zeros());
         }
-        let grid = Grid::new(Vector2::new(0.0, 0.0), Vector2::new(1.0, 1.0), 0.1);
+        let grid = Grid::new(Vector2::new(0.0, 0.0), Vector2::new(1.0, 1.0), h);
         let (perm, fluid) = sort_by_cell(&grid, &p.pos, 0);
         p.permute_fluid(&perm);
         let empty = CellRanges {
@@ -435,7 +436,13 @@ mod tests {
             wall: empty,
             fluid,
         };
-        let list = build_list(&grid, &cells, &p, &p.pos, 0.1);
+        let list = build_list(&grid, &cells, &p, &p.pos, h);
+        (p, list)
+    }
+
+    #[test]
+    fn list_matches_brute_force() {
+        let (p, list) = random_cloud(500, 12345, 0.1);
         for i in 0..p.len() {
             let mut got: Vec<u32> = list.of(i).to_vec();
             got.sort();
@@ -451,30 +458,7 @@ mod tests {
     /// `weight_sq`), in the order of the full list.
     #[test]
     fn filter_within_keeps_order_and_close_pairs() {
-        let mut p = Particles::<2>::empty();
-        let mut s = 777u64;
-        let mut rnd = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        for _ in 0..5000 {
-            p.push_fluid(Vector2::new(rnd(), rnd()), Vector2::zeros());
-        }
-        let grid = Grid::new(Vector2::new(0.0, 0.0), Vector2::new(1.0, 1.0), 0.04);
-        let (perm, fluid) = sort_by_cell(&grid, &p.pos, 0);
-        p.permute_fluid(&perm);
-        let empty = CellRanges {
-            base: 0,
-            start: vec![0; grid.n_cells + 1],
-        };
-        let cells = GroupCells {
-            dummy: empty.clone(),
-            wall: empty,
-            fluid,
-        };
-        let list = build_list(&grid, &cells, &p, &p.pos, 0.04);
+        let (p, list) = random_cloud(5000, 777, 0.04);
         let mut short = NeighborList::default();
         let mut scratch = Vec::new();
         for _ in 0..2 {
