@@ -91,11 +91,9 @@ pub struct Solver<const D: usize> {
     /// Pressure gradient of the correction; `collide` borrows the buffer for
     /// its velocity changes (never needed at once).
     grad: Vec<SVector<f64, D>>,
-    /// Acceleration through the implicit viscous operator, and the one added
-    /// after it; from the correction on, the buffers keep the fluid positions
-    /// and velocities of the step's start (to undo a step that goes non-finite).
-    visc_force: Vec<SVector<f64, D>>,
-    visc_after: Vec<SVector<f64, D>>,
+    /// Acceleration the pressure is taken to supply in the viscous step
+    /// (`viscosity::implicit_predict`).
+    pressure_accel: Vec<SVector<f64, D>>,
     n_star: Vec<f64>,
     surface: Vec<bool>,
     strain_raw: Vec<SMatrix<f64, D, D>>,
@@ -186,8 +184,7 @@ impl<const D: usize> Solver<D> {
             x_star: Vec::new(),
             u_star: Vec::new(),
             grad: Vec::new(),
-            visc_force: Vec::new(),
-            visc_after: Vec::new(),
+            pressure_accel: Vec::new(),
             n_star: Vec::new(),
             surface: Vec::new(),
             strain_raw: Vec::new(),
@@ -240,14 +237,7 @@ impl<const D: usize> Solver<D> {
             ("x_star".into(), vec_bytes(&self.x_star)),
             ("u_star".into(), vec_bytes(&self.u_star)),
             ("grad (and collide's dv)".into(), vec_bytes(&self.grad)),
-            (
-                "visc_force (and backup pos)".into(),
-                vec_bytes(&self.visc_force),
-            ),
-            (
-                "visc_after (and backup vel)".into(),
-                vec_bytes(&self.visc_after),
-            ),
+            ("pressure_accel".into(), vec_bytes(&self.pressure_accel)),
             ("n_star".into(), vec_bytes(&self.n_star)),
             ("surface".into(), vec_bytes(&self.surface)),
             ("strain_raw".into(), vec_bytes(&self.strain_raw)),
@@ -492,19 +482,15 @@ impl<const D: usize> Solver<D> {
         self.gdot_smooth = rates;
     }
 
-    /// The explicit accelerations of the viscous step (`viscosity` module doc):
-    /// incremental, `g - grad p^n / rho` through the implicit operator and
-    /// `grad p^n / rho` after it, with the gradient of the current pressure at
-    /// the current positions; gravity-after, nothing through it and `g` after.
-    fn split_viscous_forces(&mut self) {
-        let nf = self.p.n_fluid();
-        let g = self.gravity;
+    /// The acceleration the pressure is taken to supply in the viscous step
+    /// (`viscosity` module doc): incremental, `grad p^n / rho` of the current
+    /// pressure at the current positions; gravity-after, `g` (the weight taken
+    /// as balanced, so nothing but the old velocity goes through the solve).
+    fn pressure_acceleration(&mut self) {
         match self.spec.viscous_splitting {
             crate::scene::ViscousSplitting::GravityAfter => {
-                self.visc_force.clear();
-                self.visc_force.resize(nf, SVector::zeros());
-                self.visc_after.clear();
-                self.visc_after.resize(nf, g);
+                self.pressure_accel.clear();
+                self.pressure_accel.resize(self.p.n_fluid(), self.gravity);
             }
             crate::scene::ViscousSplitting::Incremental => {
                 pressure::gradient(
@@ -513,14 +499,11 @@ impl<const D: usize> Solver<D> {
                     &self.nbr_n,
                     &self.p.pos,
                     self.spec.pressure_gradient == crate::scene::GradientForm::Corrected,
-                    &mut self.visc_after,
+                    &mut self.pressure_accel,
                 );
                 let inv_rho = 1.0 / self.material.density;
-                self.visc_force.clear();
-                self.visc_force.reserve_exact(nf);
-                for a in &mut self.visc_after {
+                for a in &mut self.pressure_accel {
                     *a *= inv_rho;
-                    self.visc_force.push(g - *a);
                 }
             }
         }
@@ -557,7 +540,7 @@ impl<const D: usize> Solver<D> {
         // 1. rheology and implicit viscous prediction
         self.measure_shear_rates();
         self.update_rheology_fields();
-        self.split_viscous_forces();
+        self.pressure_acceleration();
         // The viscous system borrows the PPE's matrix and factor buffers for
         // its solve and hands them back: one set serves both systems.
         self.visc_sys.swap_storage(&mut self.ppe_sys);
@@ -569,8 +552,8 @@ impl<const D: usize> Solver<D> {
             &self.wall_gap,
             rho,
             dt,
-            &self.visc_force,
-            &self.visc_after,
+            &self.gravity,
+            &self.pressure_accel,
             self.spec.viscosity_tolerance,
             &mut self.visc_sys,
             &mut self.u_star,
@@ -585,7 +568,7 @@ impl<const D: usize> Solver<D> {
             self.x_star[fs + f] += self.u_star[f] * dt;
         }
 
-        self.collide(dt, true);
+        self.collide(dt);
         self.nbr.filter_within(
             &self.x_star,
             self.kernel.re_n,
@@ -635,42 +618,27 @@ impl<const D: usize> Solver<D> {
             self.spec.pressure_gradient == crate::scene::GradientForm::Corrected,
             &mut self.grad,
         );
-        // Kept to undo a step that goes non-finite, in the buffers of the
-        // viscous forces (not read after the viscous solve).
-        let mut backup_pos = std::mem::take(&mut self.visc_force);
-        let mut backup_vel = std::mem::take(&mut self.visc_after);
-        backup_pos.clear();
-        backup_pos.extend_from_slice(&self.p.pos[fs..]);
-        backup_vel.clear();
-        backup_vel.extend_from_slice(&self.p.vel[fs..]);
+        // The corrected state is built in (x*, u*) and copied into the
+        // particles only when finite: a refused step leaves them as they were.
         for f in 0..nf {
             let du = -self.grad[f] * (dt / rho);
-            self.p.vel[fs + f] = self.u_star[f] + du;
-            self.p.pos[fs + f] = self.x_star[fs + f] + du * dt;
+            self.u_star[f] += du;
+            self.x_star[fs + f] += du * dt;
         }
 
         // 5. collision guard
-        self.collide(dt, false);
+        self.collide(dt);
 
         // 6. divergence check: refuse the step, keep the previous state
-        let bad = (fs..self.p.len()).any(|i| {
-            !self.p.vel[i]
-                .iter()
-                .chain(self.p.pos[i].iter())
-                .all(|v| v.is_finite())
-        });
-        if bad {
-            self.p.pos[fs..].copy_from_slice(&backup_pos);
-            self.p.vel[fs..].copy_from_slice(&backup_vel);
-        }
-        self.visc_force = backup_pos;
-        self.visc_after = backup_vel;
-        if bad {
+        let finite = |v: &SVector<f64, D>| v.iter().all(|c| c.is_finite());
+        if !(self.u_star.iter().all(finite) && self.x_star[fs..].iter().all(finite)) {
             return Err(SimError::Diverged {
                 time: self.time,
                 reason: "a particle position or velocity became non-finite".into(),
             });
         }
+        self.p.pos[fs..].copy_from_slice(&self.x_star[fs..]);
+        self.p.vel[fs..].copy_from_slice(&self.u_star);
 
         self.time += dt;
         self.steps += 1;
@@ -700,18 +668,14 @@ impl<const D: usize> Solver<D> {
     /// Applied to the predicted state (x*, u*) before the PPE, as in the
     /// textbook code, so a near-coincident pair never reaches the number density
     /// (w = re/r - 1 is singular at r = 0), and again after the correction.
-    fn collide(&mut self, dt: f64, predicted: bool) {
+    fn collide(&mut self, dt: f64) {
         let fs = self.p.fluid_start();
         let nf = self.p.n_fluid();
         let first = self.p.n_dummy;
         let dc = self.spec.collision_distance * self.kernel.l0;
         let e = self.spec.restitution;
         let nbr = &self.nbr;
-        let (pos, vel): (&[SVector<f64, D>], &[SVector<f64, D>]) = if predicted {
-            (&self.x_star, &self.u_star)
-        } else {
-            (&self.p.pos, &self.p.vel[fs..])
-        };
+        let (pos, vel) = (&self.x_star, &self.u_star);
         // `grad` is free here: not yet computed (predicted), or already applied
         let mut dv = std::mem::take(&mut self.grad);
         dv.resize(nf, SVector::zeros());
@@ -744,13 +708,8 @@ impl<const D: usize> Solver<D> {
         });
         for f in 0..nf {
             if dv[f] != SVector::<f64, D>::zeros() {
-                if predicted {
-                    self.u_star[f] += dv[f];
-                    self.x_star[fs + f] += dv[f] * dt;
-                } else {
-                    self.p.vel[fs + f] += dv[f];
-                    self.p.pos[fs + f] += dv[f] * dt;
-                }
+                self.u_star[f] += dv[f];
+                self.x_star[fs + f] += dv[f] * dt;
             }
         }
         self.grad = dv;
@@ -989,5 +948,50 @@ fn permute_range<const D: usize>(p: &mut Particles<D>, base: usize, perm: &[u32]
         p.id[base + k] = old_id[s];
         p.gate[base + k] = old_gate[s];
         p.depth[base + k] = old_depth[s];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A step whose correction goes non-finite is refused and leaves the
+    /// particles' positions and velocities as they were (the corrected state
+    /// is built in x*, u* and copied only when finite).
+    #[test]
+    fn a_non_finite_step_is_refused_and_leaves_the_state() {
+        let mut scene = Scene::builtin("lflow").unwrap();
+        scene.particle_spacing = 0.02;
+        let mut s = Solver::<2>::new(&scene).unwrap();
+        s.step(1.0).unwrap();
+        let fs = s.p.fluid_start();
+        // a NaN pressure (the warm start of the PPE and the force of the
+        // viscous step) poisons the correction, not the time step
+        s.p.pressure[fs] = f64::NAN;
+        let by_id = |s: &Solver<2>| {
+            let fs = s.p.fluid_start();
+            let mut v: Vec<(u32, [u64; 4])> = (fs..s.p.len())
+                .map(|i| {
+                    let (x, u) = (s.p.pos[i], s.p.vel[i]);
+                    (
+                        s.p.id[i],
+                        [
+                            x[0].to_bits(),
+                            x[1].to_bits(),
+                            u[0].to_bits(),
+                            u[1].to_bits(),
+                        ],
+                    )
+                })
+                .collect();
+            v.sort();
+            v
+        };
+        let before = by_id(&s);
+        let (t, steps) = (s.time, s.steps);
+        let err = s.step(1.0).expect_err("the step should be refused");
+        assert!(matches!(err, SimError::Diverged { .. }), "{err}");
+        assert_eq!(by_id(&s), before);
+        assert_eq!((s.time, s.steps), (t, steps));
     }
 }

@@ -184,10 +184,10 @@ pub fn smooth<const D: usize>(
     });
 }
 
-/// Implicit viscous prediction. `force[f]` (fluid-indexed) is the explicit
-/// acceleration that goes through the implicit operator and `after[f]` the
-/// one added after it (see the module doc on the splitting); `u_star[f]`
-/// receives `S(u^n + dt force) + dt after`.
+/// Implicit viscous prediction. `pressure_accel[f]` (fluid-indexed) is the
+/// acceleration the pressure is taken to supply this step: `grad p^n / rho`
+/// for the incremental split, `g` for gravity-after (see the module doc).
+/// `u_star[f]` receives `S(u^n + dt (g - a)) + dt a` with `a = pressure_accel[f]`.
 #[allow(clippy::too_many_arguments)]
 pub fn implicit_predict<const D: usize>(
     k: &Kernel,
@@ -197,8 +197,8 @@ pub fn implicit_predict<const D: usize>(
     gaps: &[f64],
     density: f64,
     dt: f64,
-    force: &[SVector<f64, D>],
-    after: &[SVector<f64, D>],
+    gravity: &SVector<f64, D>,
+    pressure_accel: &[SVector<f64, D>],
     tol: f64,
     sys: &mut MultiSystem<D>,
     u_star: &mut Vec<SVector<f64, D>>,
@@ -247,7 +247,9 @@ pub fn implicit_predict<const D: usize>(
     // one factorisation serves the D component solves (same matrix)
     cg.prepare(mat);
     par::fill(b, |f| {
-        std::array::from_fn(|comp| p.vel[fs + f][comp] + dt * force[f][comp])
+        std::array::from_fn(|comp| {
+            p.vel[fs + f][comp] + dt * (gravity[comp] - pressure_accel[f][comp])
+        })
     });
     // warm start from the right-hand side (the old velocity plus the kick)
     x.copy_from_slice(b);
@@ -260,7 +262,7 @@ pub fn implicit_predict<const D: usize>(
     }
     for f in 0..nf {
         for comp in 0..D {
-            u_star[f][comp] = x[f][comp] + dt * after[f][comp];
+            u_star[f][comp] = x[f][comp] + dt * pressure_accel[f][comp];
         }
     }
     stats
