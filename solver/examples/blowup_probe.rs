@@ -1,9 +1,26 @@
 //! Diagnostic: step a scene to a given step count, then print per step the
-//! fastest particle, the largest pressure and the solver statistics.
+//! fastest particle, the largest pressure, the closest pair near it and the
+//! solver statistics.
+//!
+//! `blowup_probe SCENE FROM TO`, SCENE a built-in name, a TOML path, or
+//! `mirrored-slump:L0` (the `validate slump-arrest` column at spacing L0):
+//! `cargo run --release -p concrete-mps --example blowup_probe -- mirrored-slump:0.005 212 227`
+//! shows the blow-up of `hard_cases::mirrored_slump_at_5_mm_stays_finite`.
 use concrete_mps::{Scene, Simulation};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let scene = Scene::load(&args[1]).unwrap();
+    if args.len() < 4 {
+        eprintln!("usage: blowup_probe SCENE FROM TO");
+        std::process::exit(2);
+    }
+    let scene = match args[1].strip_prefix("mirrored-slump:") {
+        Some(l0) => {
+            let mut s = concrete_mps::validate::slump::symmetric_slump().unwrap();
+            s.particle_spacing = l0.parse().expect("spacing in m");
+            s
+        }
+        None => Scene::load(&args[1]).unwrap(),
+    };
     let from: u64 = args[2].parse().unwrap();
     let to: u64 = args[3].parse().unwrap();
     let mut sim = Simulation::from_scene(&scene).unwrap();
@@ -65,9 +82,9 @@ fn main() {
             ppos.velocity[1]
         );
         println!(
-            "step {} t {:.5} dt {:.2e} vmax {:.3} at ({:.4},{:.4}) id {} | pmax {:.0} at ({:.4},{:.4}) | ppe {} conv {} res {:?} visc {}",
+            "step {} t {:.5} dt {:.2e} vmax {:.3} at ({:.4},{:.4}) id {} | pmax {:.0} at ({:.4},{:.4}) | ppe {} conv {} visc {}",
             o.steps, o.time_s, o.dt_s, o.max_speed_m_s, fast.position[0], fast.position[1], fast.id,
-            pmax, ppos.position[0], ppos.position[1], o.ppe_iterations, o.ppe_converged, (), o.viscosity_iterations
+            pmax, ppos.position[0], ppos.position[1], o.ppe_iterations, o.ppe_converged, o.viscosity_iterations
         );
     }
 }

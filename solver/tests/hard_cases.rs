@@ -451,8 +451,8 @@ fn water_dam_break_overturning_wave_stays_finite() {
 /// viscous split (the same with `dt g` after the solve), not the step
 /// (max_dt 3e-4 s: the same at 0.15-0.2 s), not the PPE preconditioner (IC(0)
 /// instead of multigrid: the same). At 10 and 20 mm, and with the back wall
-/// at 5 mm, it does not happen. What the steps show (`examples/blowup_probe.rs
-/// /tmp/sym5.toml 212 227`): the two halves move apart (u = -0.055 m/s left
+/// at 5 mm, it does not happen. What the steps show (`cargo run --release
+/// --example blowup_probe -- mirrored-slump:0.005 212 227`): the two halves move apart (u = -0.055 m/s left
 /// of the centre line) while the column falls, so the lattice near the centre
 /// is stretched sideways and squeezed vertically (rows 0.62 l0 apart); a whole
 /// lattice column there (ids 40 apart, all at x = -l0) then reads

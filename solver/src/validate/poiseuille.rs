@@ -66,8 +66,9 @@ pub const QUICK: &[f64] = &[0.01];
 /// Issue threshold on the profile (finest spacing) and on the plug half-width.
 pub const THRESHOLD: f64 = 0.03;
 pub const PLUG_THRESHOLD_L0: f64 = 1.0;
-/// Quick bound at l0 = 10 mm (a regression bound: measured 8.2 % when set).
-pub const QUICK_THRESHOLD: f64 = 0.12;
+/// Quick bound at l0 = 10 mm (a regression bound: measured 8.2 % with the
+/// gravity-after split, 3.4 % with the incremental one).
+pub const QUICK_THRESHOLD: f64 = 0.06;
 /// The resting case passes when the middle of the layer stays below this
 /// fraction of the Newtonian speed (the yield stress holds it); the bi-viscous
 /// creep bound is beta / (1 + beta) = 2 % of it at the seed's beta.
@@ -209,20 +210,12 @@ pub fn flowing(l0: f64, beta: f64) -> Result<Row, String> {
 pub fn flowing_with(l0: f64, beta: f64, plug_fraction: f64) -> Result<Row, String> {
     let g = body_force();
     let tau = plug_fraction * g * HALF_WIDTH;
-    let sc = scene(l0, tau, beta)?;
-    let mut row = Row::new("bingham-poiseuille", &sc);
-    row.model = Some("bingham".into());
-    row.beta = Some(beta);
-    let mut meter = Meter::start();
-    let mut sim = Simulation::from_scene(&sc).map_err(|e| e.to_string())?;
     let mut plug_before = None;
-    while sim.time() < END_TIME - 1e-9 {
-        meter.step(&mut sim)?;
+    let (mut row, sim) = run_film(l0, tau, beta, "bingham", |sim| {
         if plug_before.is_none() && sim.time() >= END_TIME - 0.1 {
-            plug_before = Some(centre_speed(&middle_profile(&sim, l0)));
+            plug_before = Some(centre_speed(&middle_profile(sim, l0)));
         }
-    }
-    meter.finish(&sim, &mut row);
+    })?;
     let prof = middle_profile(&sim, l0);
     let (mut num, mut den) = (0.0, 0.0);
     for (x, u) in prof.centres.iter().zip(&prof.speed) {
@@ -282,6 +275,29 @@ pub fn plug_from_profile(speed: &[f64], l0: f64, pi_c: f64) -> f64 {
     speed.len() as f64 * l0
 }
 
+/// Run the film at spacing `l0` with yield stress `tau` to `END_TIME`, calling
+/// `each_step` after every step; the row carries the cost and `model`, `beta`.
+fn run_film(
+    l0: f64,
+    tau: f64,
+    beta: f64,
+    model: &str,
+    mut each_step: impl FnMut(&Simulation),
+) -> Result<(Row, Simulation), String> {
+    let sc = scene(l0, tau, beta)?;
+    let mut row = Row::new("bingham-poiseuille", &sc);
+    row.model = Some(model.into());
+    row.beta = Some(beta);
+    let mut meter = Meter::start();
+    let mut sim = Simulation::from_scene(&sc).map_err(|e| e.to_string())?;
+    while sim.time() < END_TIME - 1e-9 {
+        meter.step(&mut sim)?;
+        each_step(&sim);
+    }
+    meter.finish(&sim, &mut row);
+    Ok((row, sim))
+}
+
 /// Speed of the top row (the plug, next to the stress-free surface).
 fn centre_speed(p: &Profile) -> f64 {
     p.speed.last().copied().unwrap_or(f64::NAN)
@@ -293,17 +309,10 @@ fn centre_speed(p: &Profile) -> f64 {
 pub fn resting(l0: f64, beta: f64) -> Result<Row, String> {
     let g = body_force();
     let tau = REST_YIELD_RATIO * g * HALF_WIDTH;
-    let sc = scene(l0, tau, beta)?;
-    let mut row = Row::new("bingham-poiseuille", &sc);
-    row.model = Some("bingham below yield".into());
-    row.beta = Some(beta);
-    let mut meter = Meter::start();
-    let mut sim = Simulation::from_scene(&sc).map_err(|e| e.to_string())?;
     let mut peak: f64 = 0.0;
-    while sim.time() < END_TIME - 1e-9 {
-        meter.step(&mut sim)?;
+    let (mut row, _) = run_film(l0, tau, beta, "bingham below yield", |sim| {
         if sim.time() >= 0.2 {
-            let p = middle_profile(&sim, l0);
+            let p = middle_profile(sim, l0);
             peak = peak.max(
                 p.speed
                     .iter()
@@ -312,8 +321,7 @@ pub fn resting(l0: f64, beta: f64) -> Result<Row, String> {
                     .fold(0.0, f64::max),
             );
         }
-    }
-    meter.finish(&sim, &mut row);
+    })?;
     let newtonian = g * HALF_WIDTH * HALF_WIDTH / (2.0 * VISCOSITY);
     let creep = newtonian * beta / (1.0 + beta);
     row.judge(peak / newtonian, REST_THRESHOLD);
