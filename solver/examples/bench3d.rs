@@ -86,10 +86,7 @@ fn main() {
         .iter()
         .filter_map(|s| s.parse::<f64>().ok().map(|v| v as usize))
         .collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("thread pool");
+    let pool = concrete_mps::thread_pool(threads).expect("thread pool");
     println!("threads,target,particles,fluid,l0_m,steps,s_per_step,particle_steps_per_s,neighbors_s,viscosity_s,ppe_s,rest_s");
     for target in sizes {
         pool.install(|| {

@@ -20,10 +20,7 @@ fn main() {
     let name = args.get(1).map(|s| s.as_str()).unwrap_or("lflow");
     let steps: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(500);
     let threads: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("thread pool");
+    let pool = concrete_mps::thread_pool(threads).expect("thread pool");
     pool.install(|| {
         let mut sim = if let Some(n) = name.strip_prefix("dam-break:") {
             let n: usize = n.parse().expect("size");

@@ -46,6 +46,7 @@ pub mod viscosity;
 
 pub use error::{SceneError, SimError};
 pub use observe::Observables;
+pub use par::pool as thread_pool;
 pub use rheology::{Rheology, RheologyModel};
 pub use scene::Scene;
 pub use simulation::{ParticleState, Simulation, Snapshot};

@@ -515,10 +515,7 @@ mod tests {
             let mut b = vec![0.0; n];
             a.mul(&x_true, &mut b);
             let run = |threads: usize| {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .build()
-                    .unwrap();
+                let pool = crate::par::pool(threads).unwrap();
                 pool.install(|| {
                     let mut cg = Cg::with_multigrid();
                     let mut x = vec![0.0; n];

@@ -98,6 +98,15 @@ where
     }
 }
 
+/// A rayon pool of `n` threads (`pool.install(f)` runs `f` on it): what the
+/// bench, the examples and the tests use to compare thread counts.
+pub fn pool(n: usize) -> Result<rayon::ThreadPool, String> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .map_err(|e| format!("thread pool of {n}: {e}"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -106,14 +115,8 @@ mod tests {
     fn sum_is_independent_of_thread_count() {
         let n = 100_003;
         let f = |i: usize| ((i as f64) * 0.37).sin() * 1e-3 + 1.0 / (1.0 + i as f64);
-        let one = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
-        let two = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap();
+        let one = pool(1).unwrap();
+        let two = pool(2).unwrap();
         let a = one.install(|| sum(n, f));
         let b = two.install(|| sum(n, f));
         assert_eq!(a.to_bits(), b.to_bits());

@@ -47,10 +47,7 @@ fn snapshot_of_another_scene_is_refused() {
 #[test]
 fn one_and_two_threads_agree_bit_for_bit() {
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
+        let pool = concrete_mps::thread_pool(threads).unwrap();
         pool.install(|| {
             let mut s = Scene::builtin("dam-break").unwrap();
             s.particle_spacing = 0.0036; // ~3300 fluid + walls: parallel paths engage

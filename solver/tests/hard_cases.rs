@@ -315,10 +315,7 @@ fn all_bits(sim: &Simulation) -> Vec<u64> {
 }
 
 fn pool(n: usize) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(n)
-        .build()
-        .expect("thread pool")
+    concrete_mps::thread_pool(n).expect("thread pool")
 }
 
 // ------------------------------------------------------------------ hard cases

@@ -134,13 +134,6 @@ pub fn process_cpu_s() -> Option<f64> {
     Some((ut + st) / 100.0)
 }
 
-fn pool(n: usize) -> Result<rayon::ThreadPool, String> {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(n)
-        .build()
-        .map_err(|e| format!("thread pool of {n}: {e}"))
-}
-
 fn total_particles(sim: &Simulation) -> usize {
     sim.observables().particle_count + sim.wall_particle_count()
 }
@@ -278,7 +271,7 @@ fn scaling_case(target: usize, threads: usize, c: &BenchConfig, pb: &ProgressBar
             "loadavg_after": load_after,
         }))
     };
-    match pool(threads).and_then(|p| p.install(run)) {
+    match crate::par::pool(threads).and_then(|p| p.install(run)) {
         Ok(v) => v,
         Err(e) => json!({"target_particles": target, "threads": threads, "error": e}),
     }
@@ -339,7 +332,7 @@ fn realtime_case(name: &str, sim_time: f64, threads: usize, pb: &ProgressBar) ->
             "loadavg_after": loadavg(),
         }))
     };
-    match pool(threads).and_then(|p| p.install(run)) {
+    match crate::par::pool(threads).and_then(|p| p.install(run)) {
         Ok(v) => v,
         Err(e) => json!({"scene": name, "threads": threads, "error": e}),
     }
