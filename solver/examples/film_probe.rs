@@ -20,43 +20,24 @@ fn main() {
     while sim.time() < pz::END_TIME {
         sim.step().unwrap();
     }
-    let prof: Vec<f64> = {
-        let bins = (pz::HALF_WIDTH / l0).round() as usize;
-        let (mut su, mut c) = (vec![0.0; bins], vec![0.0; bins]);
-        for p in sim.fluid_particles() {
-            if p.position[0] < 1.0 / 3.0 || p.position[0] > 2.0 / 3.0 {
-                continue;
-            }
-            let k = (p.position[1] / l0).floor();
-            if k >= 0.0 && (k as usize) < bins {
-                su[k as usize] += p.velocity[0];
-                c[k as usize] += 1.0;
-            }
-        }
-        su.iter().zip(&c).map(|(a, b)| a / b).collect()
-    };
+    let beta = sc.material.beta;
+    let pi_c = beta * tau / pz::VISCOSITY;
+    let eta_0 = pz::VISCOSITY * (1.0 + 1.0 / beta);
+    let particles = pz::middle_rows(&sim, l0);
     println!(
         "plug from profile {:.4} m (theory {:.4})",
-        pz::plug_from_profile(&prof, l0, 0.02 * tau / pz::VISCOSITY),
+        pz::plug_from_profile(&pz::row_speeds(&particles), l0, pi_c),
         tau / g
     );
-    let pi_c = 0.02 * tau / pz::VISCOSITY;
-    let bins = (pz::HALF_WIDTH / l0).round() as usize;
-    let mut rows: Vec<Vec<f64>> = vec![Vec::new(); bins];
-    for p in sim.fluid_particles() {
-        if p.position[0] < 1.0 / 3.0 || p.position[0] > 2.0 / 3.0 {
-            continue;
-        }
-        let k = (p.position[1] / l0).floor();
-        if k >= 0.0 && (k as usize) < bins {
-            rows[k as usize].push(p.shear_rate);
-        }
-    }
+    let mut rows: Vec<Vec<f64>> = particles
+        .iter()
+        .map(|r| r.iter().map(|p| p.shear_rate).collect())
+        .collect();
     for (k, r) in rows.iter_mut().enumerate().rev() {
         r.sort_by(|a, b| a.partial_cmp(b).unwrap());
         let s = pz::HALF_WIDTH - (k as f64 + 0.5) * l0;
         let exact = if s < tau / g {
-            g * s / (pz::VISCOSITY * 51.0)
+            g * s / eta_0
         } else {
             g * (s - tau / g) / pz::VISCOSITY
         };

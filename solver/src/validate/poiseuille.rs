@@ -41,7 +41,7 @@
 //! `G H^2 / (2 eta)` it would have without a yield stress.
 
 use super::{Meter, Row};
-use crate::{Scene, Simulation};
+use crate::{ParticleState, Scene, Simulation};
 
 /// Half-width of the slit = thickness of the film (m).
 pub const HALF_WIDTH: f64 = 0.05;
@@ -142,38 +142,49 @@ struct Profile {
     unyielded: Vec<f64>,
 }
 
-fn middle_profile(sim: &Simulation, l0: f64) -> Profile {
-    let ps = sim.fluid_particles();
+/// The fluid particles of the middle third of the layer, binned in rows of one
+/// spacing above the floor (row 0 on the floor, the last under the surface).
+pub fn middle_rows(sim: &Simulation, l0: f64) -> Vec<Vec<ParticleState>> {
     let (x1, x2) = (LAYER_LENGTH / 3.0, 2.0 * LAYER_LENGTH / 3.0);
     let bins = ((HALF_WIDTH / l0).round() as usize).max(1);
-    let mut sum = vec![0.0; bins];
-    let mut rigid = vec![0.0; bins];
-    let mut count = vec![0.0; bins];
-    for p in ps
-        .iter()
-        .filter(|p| p.position[0] >= x1 && p.position[0] <= x2)
-    {
-        let k = (p.position[1] / l0).floor();
-        if k < 0.0 || k >= bins as f64 {
+    let mut rows = vec![Vec::new(); bins];
+    for p in sim.fluid_particles() {
+        if p.position[0] < x1 || p.position[0] > x2 {
             continue;
         }
-        let k = k as usize;
-        sum[k] += p.velocity[0];
-        rigid[k] += if p.unyielded { 1.0 } else { 0.0 };
-        count[k] += 1.0;
+        let k = (p.position[1] / l0).floor();
+        if k >= 0.0 && k < bins as f64 {
+            rows[k as usize].push(p);
+        }
     }
-    let mean = |v: &[f64]| -> Vec<f64> {
-        v.iter()
-            .zip(&count)
-            .map(|(s, c)| if *c > 0.0 { s / c } else { f64::NAN })
-            .collect()
-    };
+    rows
+}
+
+/// Mean speed along the slope of each row of [`middle_rows`] (NaN for an empty row).
+pub fn row_speeds(rows: &[Vec<ParticleState>]) -> Vec<f64> {
+    row_means(rows, |p| p.velocity[0])
+}
+
+fn row_means(rows: &[Vec<ParticleState>], f: impl Fn(&ParticleState) -> f64) -> Vec<f64> {
+    rows.iter()
+        .map(|r| {
+            if r.is_empty() {
+                f64::NAN
+            } else {
+                r.iter().map(&f).sum::<f64>() / r.len() as f64
+            }
+        })
+        .collect()
+}
+
+fn middle_profile(sim: &Simulation, l0: f64) -> Profile {
+    let rows = middle_rows(sim, l0);
     Profile {
-        centres: (0..bins)
+        centres: (0..rows.len())
             .map(|k| HALF_WIDTH - (k as f64 + 0.5) * l0)
             .collect(),
-        speed: mean(&sum),
-        unyielded: mean(&rigid),
+        speed: row_speeds(&rows),
+        unyielded: row_means(&rows, |p| if p.unyielded { 1.0 } else { 0.0 }),
     }
 }
 
