@@ -3,9 +3,11 @@
 //! solver statistics.
 //!
 //! `blowup_probe SCENE FROM TO`, SCENE a built-in name, a TOML path, or
-//! `mirrored-slump:L0` (the `validate slump-arrest` column at spacing L0):
-//! `cargo run --release -p concrete-mps --example blowup_probe -- mirrored-slump:0.005 212 227`
-//! shows the blow-up of `hard_cases::mirrored_slump_at_5_mm_stays_finite`.
+//! `mirrored-slump:L0[:C]` (the `validate slump-arrest` column at spacing L0,
+//! particle shifting C):
+//! `cargo run --release -p concrete-mps --example blowup_probe -- mirrored-slump:0.005:0 212 227`
+//! shows the blow-up that `hard_cases::mirrored_slump_at_5_mm_stays_finite`
+//! guards against (shifting off).
 use concrete_mps::{Scene, Simulation};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -14,9 +16,13 @@ fn main() {
         std::process::exit(2);
     }
     let scene = match args[1].strip_prefix("mirrored-slump:") {
-        Some(l0) => {
+        Some(rest) => {
             let mut s = concrete_mps::validate::slump::symmetric_slump().unwrap();
-            s.particle_spacing = l0.parse().expect("spacing in m");
+            let mut parts = rest.split(':');
+            s.particle_spacing = parts.next().unwrap().parse().expect("spacing in m");
+            if let Some(c) = parts.next() {
+                s.solver.particle_shifting = c.parse().expect("shifting coefficient");
+            }
             s
         }
         None => Scene::load(&args[1]).unwrap(),

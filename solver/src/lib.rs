@@ -38,6 +38,7 @@ pub mod record;
 pub mod rheology;
 pub mod scene;
 pub mod setup;
+pub mod shifting;
 pub mod simulation;
 pub mod solver;
 pub mod spread;

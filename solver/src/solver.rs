@@ -17,6 +17,7 @@ use crate::pressure::{self, PpeParams};
 use crate::rheology::Rheology;
 use crate::scene::{Material, ObserveSpec, Scene, SolverSpec, TimeControl};
 use crate::setup;
+use crate::shifting;
 use crate::viscosity;
 
 /// PPE systems with at least this many rows are preconditioned by aggregation
@@ -629,6 +630,11 @@ impl<const D: usize> Solver<D> {
         // 5. collision guard
         self.collide(dt);
 
+        // 5b. particle shifting (the `shifting` module), on the corrected state
+        if self.spec.particle_shifting > 0.0 {
+            self.shift(dt);
+        }
+
         // 6. divergence check: refuse the step, keep the previous state
         let finite = |v: &SVector<f64, D>| v.iter().all(|c| c.is_finite());
         if !(self.u_star.iter().all(finite) && self.x_star[fs..].iter().all(finite)) {
@@ -661,6 +667,34 @@ impl<const D: usize> Solver<D> {
             rest: (t4 - t3).as_secs_f64(),
         };
         Ok(())
+    }
+
+    /// Moves the corrected positions x* by the shifts of the `shifting`
+    /// module (scale `|u| dt` of each particle's corrected velocity), with the
+    /// free-surface flags of this step's PPE.
+    fn shift(&mut self, dt: f64) {
+        let fs = self.p.fluid_start();
+        let nf = self.p.n_fluid();
+        let first = self.p.n_dummy;
+        let surface = &self.surface;
+        let u_star = &self.u_star;
+        // `grad` is free here: the correction has been applied
+        let mut shift = std::mem::take(&mut self.grad);
+        shifting::displacements(
+            &self.kernel,
+            &self.nbr,
+            &self.x_star,
+            |f| u_star[f].norm() * dt,
+            nf,
+            fs,
+            |f| surface.get(fs + f - first).copied().unwrap_or(true),
+            self.spec.particle_shifting,
+            &mut shift,
+        );
+        for (x, d) in self.x_star[fs..].iter_mut().zip(&shift) {
+            *x += d;
+        }
+        self.grad = shift;
     }
 
     /// Collision guard of MPS-Basic: particles closer than `collision_distance l0`

@@ -439,29 +439,19 @@ fn water_dam_break_overturning_wave_stays_finite() {
     }
 }
 
-/// KNOWN FAILURE (found by `validate slump-arrest`, 2026-12-15): the mirrored
-/// slump column (0.20 x 0.50 m, no back wall, symmetry plane at x = 0) at
-/// l0 = 5 mm blows up at t = 0.131 s. Near the bottom of the centre line two
-/// particles close in from 0.66 l0 (step 215) to 0.07 l0 (step 227) while the
-/// pressure there climbs from 8 kPa to 120 kPa (hydrostatic: 11 kPa); the next
-/// steps reach 1e3 m/s and 3371 of 4000 particles escape by 1 s. Not the
-/// viscous split (the same with `dt g` after the solve), not the step
-/// (max_dt 3e-4 s: the same at 0.15-0.2 s), not the PPE preconditioner (IC(0)
-/// instead of multigrid: the same). At 10 and 20 mm, and with the back wall
-/// at 5 mm, it does not happen. What the steps show (`cargo run --release
-/// --example blowup_probe -- mirrored-slump:0.005 212 227`): the two halves move apart (u = -0.055 m/s left
-/// of the centre line) while the column falls, so the lattice near the centre
-/// is stretched sideways and squeezed vertically (rows 0.62 l0 apart); a whole
-/// lattice column there (ids 40 apart, all at x = -l0) then reads
-/// `n* < 0.97 n0` and is set to p = 0 inside the fluid, next to 8 kPa. The
-/// pressure jump throws the particles together. The density-based PPE does
-/// not see an anisotropic arrangement of the right density; particle shifting
-/// (Xu et al. 2009; Khayyer et al. 2017 for MPS) is the usual remedy, not
-/// built. A collision distance of
-/// 0.7 l0 keeps it finite but a burst still throws concrete 0.2 m
-/// (`examples/blowup_probe.rs` prints the steps). Run with `--ignored`.
+/// The mirrored slump column (0.20 x 0.50 m, no back wall, symmetry plane at
+/// x = 0) at l0 = 5 mm. Without particle shifting (`solver.particle_shifting
+/// = 0`) it blows up at t = 0.131 s: the two halves move apart while the
+/// column falls, the lattice near the bottom of the centre line is stretched
+/// sideways (columns about 1.5 l0 apart) and squeezed vertically, a whole
+/// block there reads `n* < 0.97 n0`, is set to p = 0 inside the fluid next to
+/// 8 kPa, and the pressure jump throws the particles together (1e3 m/s, 3371
+/// of 4000 escaped by 1 s). Not the viscous split, not the step, not the PPE
+/// preconditioner (each checked). With the default shifting (C = 0.3) the
+/// lattice stays isotropic and the run goes on (to 20 s in
+/// `validate slump-arrest`). `cargo run --release --example blowup_probe --
+/// mirrored-slump:0.005:0 212 227` prints the failing steps.
 #[test]
-#[ignore = "known instability: mirrored slump at l0 = 5 mm blows up at 0.13 s"]
 fn mirrored_slump_at_5_mm_stays_finite() {
     let mut s = concrete_mps::validate::slump::symmetric_slump().unwrap();
     s.particle_spacing = 0.005;

@@ -406,6 +406,11 @@ pub struct SolverSpec {
     /// Smooth the strain rate over the neighbourhood before the yield test.
     #[serde(default = "default_true")]
     pub smooth_strain_rate: bool,
+    /// Particle shifting coefficient C (Xu, Stansby & Laurence 2009; the
+    /// `shifting` module): each step a particle moves by about C |u| dt along
+    /// the sum that spreads crowded neighbours apart. Default 0.3; 0 turns it off.
+    #[serde(default = "default_shifting")]
+    pub particle_shifting: f64,
 }
 
 fn default_re_n() -> f64 {
@@ -435,6 +440,14 @@ fn default_restitution() -> f64 {
 fn default_max_particles() -> u64 {
     DEFAULT_MAX_PARTICLES
 }
+/// Measured (12 mm hydrostatic tank, 3 s, mean kinetic energy after 1 s):
+/// 0.141 J off, 0.092 / 0.070 / 0.079 / 0.86 J at C = 0.1 / 0.3 / 1 / 3; the
+/// 5 mm mirrored slump blows up at C = 0.04 and holds from 0.1 on.
+pub const DEFAULT_PARTICLE_SHIFTING: f64 = 0.3;
+
+fn default_shifting() -> f64 {
+    DEFAULT_PARTICLE_SHIFTING
+}
 fn default_true() -> bool {
     true
 }
@@ -458,6 +471,7 @@ impl Default for SolverSpec {
             collision_distance: default_collision(),
             restitution: default_restitution(),
             max_particles: default_max_particles(),
+            particle_shifting: default_shifting(),
             smooth_strain_rate: default_true(),
         }
     }

@@ -328,6 +328,7 @@ pub(super) fn validate(s: &Scene) -> R {
         in_range("solver.surface_threshold", b, 0.1, 1.0)?;
     }
     in_range("solver.ppe_tolerance", v.ppe_tolerance, 1e-14, 0.1)?;
+    in_range("solver.particle_shifting", v.particle_shifting, 0.0, 10.0)?;
     in_range(
         "solver.viscosity_tolerance",
         v.viscosity_tolerance,

@@ -12,9 +12,10 @@
 //! centred on x = 0, fronts at both ends) on the mirrored floor, with no back
 //! wall: the symmetry plane is exact. At 10 mm and beta 0.001 after 20 s that
 //! gave 0.823 m against the back-wall scene's 0.774 m. At 5 mm the mirrored
-//! column blows up at 0.13 s (a known instability at the bottom of the centre
-//! line, solver/tests/hard_cases.rs `mirrored_slump_at_5_mm_stays_finite`);
-//! those rows report it (escaped particles) rather than being left out.
+//! column blew up at 0.13 s until particle shifting came in (the lattice at
+//! the bottom of the centre line stretched sideways, solver/tests/hard_cases.rs
+//! `mirrored_slump_at_5_mm_stays_finite`); a row that blows up reports it
+//! (escaped particles) rather than being left out.
 //!
 //! The stop rule of the seed rarely fires here (the bi-viscous "unyielded"
 //! material creeps), so every run ends at a fixed simulated time (`END_TIME`),
