@@ -28,7 +28,7 @@ pub(crate) fn fonts() {
 }
 
 /// Line colours shared by every plot.
-pub(crate) const COLORS: [RGBColor; 8] = [
+pub(crate) const COLORS: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -37,6 +37,8 @@ pub(crate) const COLORS: [RGBColor; 8] = [
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
     RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
 
 /// Lines y(x), one per labelled series.

@@ -228,7 +228,9 @@ pub fn work_precision(path: &Path, rows: &[Row], quick: bool) -> Result<(), Stri
         .y_label_area_size(70)
         .build_cartesian_2d(
             ((x0 / 1.5)..(x1 * 1.5)).log_scale(),
-            ((y0 / 1.5)..(y1 * 1.5)).log_scale(),
+            // headroom above the data for the legend (about 14 px per
+            // series on a log axis of a few decades), so it hides no point
+            ((y0 / 1.5)..(y1 * 1.5 * 10f64.powf(0.12 * series.len() as f64))).log_scale(),
         )
         .map_err(|e| err(&e))?;
     chart
