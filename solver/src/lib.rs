@@ -39,6 +39,7 @@ pub mod rheology;
 pub mod scene;
 pub mod setup;
 pub mod simulation;
+pub mod sleep;
 pub mod solver;
 pub mod spread;
 pub mod validate;

@@ -41,6 +41,8 @@ pub struct Observables {
     pub viscosity_iterations: usize,
     /// Whether the last PPE solve met its tolerance.
     pub ppe_converged: bool,
+    /// Fluid particles asleep (`solver.sleep_speed`; 0 when sleeping is off).
+    pub sleeping_particles: usize,
 }
 
 /// Stateful measurement across steps (part of a snapshot).

@@ -42,6 +42,10 @@ pub struct Particles<const D: usize> {
     pub n_wall: usize,
     /// Next id to hand out.
     pub next_id: u32,
+    /// Sleep state of each fluid particle (fluid-indexed, `crate::sleep`): the
+    /// steps it has been a sleep candidate in a row, and the `sleep::ASLEEP`
+    /// bit. Always 0 unless the scene sets `solver.sleep_speed`.
+    pub rest: Vec<u16>,
     /// Per-step values (recomputed every step; kept for output).
     #[serde(skip)]
     pub derived: Derived,
@@ -71,6 +75,7 @@ impl<const D: usize> Particles<D> {
             n_dummy: 0,
             n_wall: 0,
             next_id: 0,
+            rest: Vec::new(),
             derived: Derived::default(),
         }
     }
@@ -84,7 +89,8 @@ impl<const D: usize> Particles<D> {
             + vec_bytes(&self.shear_rate)
             + vec_bytes(&self.id)
             + vec_bytes(&self.gate)
-            + vec_bytes(&self.depth);
+            + vec_bytes(&self.depth)
+            + vec_bytes(&self.rest);
         let d = &self.derived;
         let derived =
             vec_bytes(&d.viscosity) + vec_bytes(&d.unyielded) + vec_bytes(&d.number_density);
@@ -123,6 +129,12 @@ impl<const D: usize> Particles<D> {
         }
     }
 
+    /// Whether fluid particle `f` (fluid-indexed) sleeps (`crate::sleep`).
+    #[inline]
+    pub fn is_asleep(&self, f: usize) -> bool {
+        self.rest.get(f).is_some_and(|r| crate::sleep::asleep(*r))
+    }
+
     /// Append a fluid particle.
     pub fn push_fluid(&mut self, x: SVector<f64, D>, v: SVector<f64, D>) {
         self.pos.push(x);
@@ -132,6 +144,7 @@ impl<const D: usize> Particles<D> {
         self.id.push(self.next_id);
         self.gate.push(NO_GATE);
         self.depth.push(0.0);
+        self.rest.push(0);
         self.next_id = self.next_id.wrapping_add(1);
     }
 
@@ -144,6 +157,7 @@ impl<const D: usize> Particles<D> {
         self.id.shrink_to_fit();
         self.gate.shrink_to_fit();
         self.depth.shrink_to_fit();
+        self.rest.shrink_to_fit();
     }
 
     /// Keep only the particles for which `keep(i)` holds (order and layout preserved).
@@ -166,6 +180,9 @@ impl<const D: usize> Particles<D> {
         retain_by(&mut self.gate, &flags, &mut k);
         k = 0;
         retain_by(&mut self.depth, &flags, &mut k);
+        // fluid-indexed: the flags of the fluid range
+        k = 0;
+        retain_by(&mut self.rest, &flags[fs..], &mut k);
         self.n_dummy = dummy_kept;
         self.n_wall = wall_kept;
     }
@@ -178,6 +195,7 @@ impl<const D: usize> Particles<D> {
         permute(&mut self.pressure[fs..], perm);
         permute(&mut self.shear_rate[fs..], perm);
         permute(&mut self.id[fs..], perm);
+        permute(&mut self.rest, perm);
     }
 }
 

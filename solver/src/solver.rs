@@ -17,6 +17,7 @@ use crate::pressure::{self, PpeParams};
 use crate::rheology::Rheology;
 use crate::scene::{Material, ObserveSpec, Scene, SolverSpec, TimeControl};
 use crate::setup;
+use crate::sleep::{self, Sleep, SleepParams};
 use crate::viscosity;
 
 /// PPE systems with at least this many rows are preconditioned by aggregation
@@ -104,6 +105,8 @@ pub struct Solver<const D: usize> {
     /// matrix and factor buffers that both use in turn.
     visc_sys: MultiSystem<D>,
     ppe_sys: System,
+    /// Work buffers of the sleeping particles (`sleep`; off by default).
+    sleep: Sleep,
     pub phase_times: PhaseTimes,
 }
 
@@ -196,6 +199,7 @@ impl<const D: usize> Solver<D> {
                 s.cg.multigrid_min_rows = PPE_MULTIGRID_MIN_ROWS;
                 s
             },
+            sleep: Sleep::default(),
             phase_times: PhaseTimes::default(),
         };
         solver.open_due_gates();
@@ -243,6 +247,10 @@ impl<const D: usize> Solver<D> {
             ("strain_raw".into(), vec_bytes(&self.strain_raw)),
             ("gdot_smooth".into(), vec_bytes(&self.gdot_smooth)),
             ("wall_gap".into(), vec_bytes(&self.wall_gap)),
+            (
+                "sleep (unknown map, scratch)".into(),
+                self.sleep.heap_bytes(),
+            ),
         ];
         for (k, v) in self.visc_sys.heap_bytes() {
             out.push((format!("viscous: {k}"), v));
@@ -385,6 +393,8 @@ impl<const D: usize> Solver<D> {
             self.p
                 .retain(|i| gate[i] == NO_GATE || !open[gate[i] as usize]);
             self.walls_sorted = false;
+            // the body lost a support: nothing sleeps through that
+            sleep::wake_all(&mut self.p);
         }
         changed
     }
@@ -478,6 +488,7 @@ impl<const D: usize> Solver<D> {
             rates.clear();
             rates.extend(self.strain_raw.iter().map(viscosity::equivalent_rate));
         }
+        sleep::keep_frozen(&self.p, &mut rates);
         self.p.shear_rate[fs..].copy_from_slice(&rates);
         self.gdot_smooth = rates;
     }
@@ -531,6 +542,13 @@ impl<const D: usize> Solver<D> {
             });
         }
         self.prepare_neighbors(dt, Some(vmax));
+        let sleep_prm = SleepParams::of(
+            &self.spec,
+            &self.kernel,
+            &self.rheology,
+            self.material.density,
+        );
+        self.sleep.wake(sleep_prm.as_ref(), &mut self.p, &self.nbr);
         let t1 = std::time::Instant::now();
 
         let fs = self.p.fluid_start();
@@ -540,6 +558,8 @@ impl<const D: usize> Solver<D> {
         // 1. rheology and implicit viscous prediction
         self.measure_shear_rates();
         self.update_rheology_fields();
+        self.sleep
+            .settle(sleep_prm.as_ref(), &mut self.p, &self.nbr);
         self.pressure_acceleration();
         // The viscous system borrows the PPE's matrix and factor buffers for
         // its solve and hands them back: one set serves both systems.
@@ -554,6 +574,7 @@ impl<const D: usize> Solver<D> {
             dt,
             &self.gravity,
             &self.pressure_accel,
+            self.sleep.unknowns(),
             self.spec.viscosity_tolerance,
             &mut self.visc_sys,
             &mut self.u_star,
@@ -618,6 +639,15 @@ impl<const D: usize> Solver<D> {
             self.spec.pressure_gradient == crate::scene::GradientForm::Corrected,
             &mut self.grad,
         );
+        self.sleep.screen_correction(
+            sleep_prm.as_ref(),
+            &mut self.p,
+            &self.grad,
+            &self.nbr,
+            &self.x_star,
+            &self.gravity,
+            rho,
+        );
         // The corrected state is built in (x*, u*) and copied into the
         // particles only when finite: a refused step leaves them as they were.
         for f in 0..nf {
@@ -637,6 +667,7 @@ impl<const D: usize> Solver<D> {
                 reason: "a particle position or velocity became non-finite".into(),
             });
         }
+        self.sleep.hold(&self.p, &mut self.u_star, &mut self.x_star);
         self.p.pos[fs..].copy_from_slice(&self.x_star[fs..]);
         self.p.vel[fs..].copy_from_slice(&self.u_star);
 
@@ -805,6 +836,7 @@ impl<const D: usize> Solver<D> {
             ppe_iterations: self.obs.ppe_iterations,
             viscosity_iterations: self.obs.viscosity_iterations,
             ppe_converged: self.obs.ppe_converged,
+            sleeping_particles: self.p.rest.iter().filter(|r| sleep::asleep(**r)).count(),
         };
     }
 

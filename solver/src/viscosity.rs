@@ -49,6 +49,7 @@ use crate::linalg::{MultiSystem, SolveStats};
 use crate::neighbors::NeighborList;
 use crate::par;
 use crate::particles::Particles;
+use crate::sleep::{Awake, NOT_AN_UNKNOWN};
 
 /// Largest ratio `d_w / d_i` of the mirrored wall velocity (Morris et al. 1997).
 pub const MIRROR_CAP: f64 = 1.5;
@@ -109,6 +110,10 @@ pub fn strain_rates<const D: usize>(
     out.resize(nf, SMatrix::zeros());
     let coef = k.gradient_coefficient();
     par::fill(out, |f| {
+        if p.is_asleep(f) {
+            // at rest among neighbours at rest; its rate stays frozen (`sleep`)
+            return SMatrix::zeros();
+        }
         let i = fs + f;
         let xi = p.pos[i];
         let ui = vel[f];
@@ -168,6 +173,10 @@ pub fn smooth<const D: usize>(
     let fs = p.fluid_start();
     out.resize(raw.len(), 0.0);
     par::fill(out, |f| {
+        if p.is_asleep(f) {
+            // replaced by the frozen rate (`sleep::keep_frozen`)
+            return 0.0;
+        }
         let i = fs + f;
         let mut num = raw[f];
         let mut den = 1.0;
@@ -188,6 +197,13 @@ pub fn smooth<const D: usize>(
 /// acceleration the pressure is taken to supply this step: `grad p^n / rho`
 /// for the incremental split, `g` for gravity-after (see the module doc).
 /// `u_star[f]` receives `S(u^n + dt (g - a)) + dt a` with `a = pressure_accel[f]`.
+///
+/// `awake`: when some particles sleep (`crate::sleep`), the unknowns are the
+/// awake ones only; a sleeping fluid neighbour enters like a wall at rest (its
+/// pair term on the diagonal, `u = 0` on the right-hand side) and gets
+/// `u_star = dt g`, the prediction of a body at rest for the PPE (its
+/// corrected state is discarded: `sleep::Sleep::hold`). `None`: every fluid
+/// particle is an unknown.
 #[allow(clippy::too_many_arguments)]
 pub fn implicit_predict<const D: usize>(
     k: &Kernel,
@@ -199,6 +215,7 @@ pub fn implicit_predict<const D: usize>(
     dt: f64,
     gravity: &SVector<f64, D>,
     pressure_accel: &[SVector<f64, D>],
+    awake: Option<&Awake>,
     tol: f64,
     sys: &mut MultiSystem<D>,
     u_star: &mut Vec<SVector<f64, D>>,
@@ -206,7 +223,15 @@ pub fn implicit_predict<const D: usize>(
     let fs = p.fluid_start();
     let nf = p.n_fluid();
     let c = dt / density * k.laplacian_coefficient();
-    sys.mat.assemble_into(nf, |f, entries| {
+    // unknown k <-> fluid particle f (the identity without sleepers)
+    let n = awake.map_or(nf, |a| a.rows.len());
+    let fluid_of = |k: usize| awake.map_or(k, |a| a.rows[k] as usize);
+    let unknown_of = |f: usize| match awake {
+        None => f as u32,
+        Some(a) => a.col[f],
+    };
+    sys.mat.assemble_into(n, |row, entries| {
+        let f = fluid_of(row);
         let i = fs + f;
         let xi = p.pos[i];
         let mut diag = 1.0;
@@ -225,7 +250,10 @@ pub fn implicit_predict<const D: usize>(
             let v = c * eta_ij * w;
             diag += v;
             if j >= fs {
-                entries.push(((j - fs) as u32, -v));
+                let col = unknown_of(j - fs);
+                if col != NOT_AN_UNKNOWN {
+                    entries.push((col, -v));
+                }
             }
         }
         diag
@@ -242,11 +270,12 @@ pub fn implicit_predict<const D: usize>(
         cg,
         work,
     } = sys;
-    b.resize(nf, [0.0; D]);
-    x.resize(nf, [0.0; D]);
+    b.resize(n, [0.0; D]);
+    x.resize(n, [0.0; D]);
     // one factorisation serves the D component solves (same matrix)
     cg.prepare(mat);
-    par::fill(b, |f| {
+    par::fill(b, |row| {
+        let f = fluid_of(row);
         std::array::from_fn(|comp| {
             p.vel[fs + f][comp] + dt * (gravity[comp] - pressure_accel[f][comp])
         })
@@ -260,9 +289,16 @@ pub fn implicit_predict<const D: usize>(
         stats.relative_residual = stats.relative_residual.max(s.relative_residual);
         stats.converged &= s.converged;
     }
-    for f in 0..nf {
+    if awake.is_some() {
+        // a sleeping particle predicts like a body at rest without viscous
+        // force or pressure yet (u^n = 0): the gravity kick, which the PPE
+        // then balances, so the sleeping body keeps its hydrostatic pressure
+        u_star.fill(*gravity * dt);
+    }
+    for row in 0..n {
+        let f = fluid_of(row);
         for comp in 0..D {
-            u_star[f][comp] = x[f][comp] + dt * pressure_accel[f][comp];
+            u_star[f][comp] = x[row][comp] + dt * pressure_accel[f][comp];
         }
     }
     stats

@@ -11,13 +11,13 @@ use crate::{Observables, ParticleState, Simulation};
 #[derive(Debug, Clone, Copy)]
 pub struct SeriesRow(pub Observables);
 
-pub const SERIES_HEADER: &str = "time_s,flow_distance_m,front_position_m,front_velocity_m_s,unyielded_fraction,kinetic_energy_j,max_speed_m_s,dt_s,ppe_iterations,viscosity_iterations,particle_count,escaped_particles,poured_volume_m3";
+pub const SERIES_HEADER: &str = "time_s,flow_distance_m,front_position_m,front_velocity_m_s,unyielded_fraction,kinetic_energy_j,max_speed_m_s,dt_s,ppe_iterations,viscosity_iterations,particle_count,escaped_particles,poured_volume_m3,sleeping_particles";
 
 impl SeriesRow {
     pub fn csv(&self) -> String {
         let o = &self.0;
         format!(
-            "{:.6},{:.6},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.3e},{},{},{},{},{:.6e}",
+            "{:.6},{:.6},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.3e},{},{},{},{},{:.6e},{}",
             o.time_s,
             o.flow_distance_m,
             o.front_position_m,
@@ -30,7 +30,8 @@ impl SeriesRow {
             o.viscosity_iterations,
             o.particle_count,
             o.escaped_particles,
-            o.poured_volume_m3
+            o.poured_volume_m3,
+            o.sleeping_particles
         )
     }
 }
@@ -58,6 +59,8 @@ pub struct Summary {
     pub escaped_particles: usize,
     pub initial_particles: usize,
     pub poured_volume_m3: f64,
+    /// Particles asleep at the end (`solver.sleep_speed`; 0 when off).
+    pub sleeping_particles: usize,
     pub wall_time_s: f64,
     pub particle_steps_per_s: f64,
     /// Arrival times at `observe.arrival_distances`, keyed `t<cm>_s` (t20_s, t40_s for lflow).

@@ -199,6 +199,7 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         escaped_particles: last.escaped_particles,
         initial_particles: initial,
         poured_volume_m3: last.poured_volume_m3,
+        sleeping_particles: last.sleeping_particles,
         wall_time_s: wall,
         particle_steps_per_s: if wall > 0.0 {
             particle_steps / wall

@@ -406,6 +406,20 @@ pub struct SolverSpec {
     /// Smooth the strain rate over the neighbourhood before the yield test.
     #[serde(default = "default_true")]
     pub smooth_strain_rate: bool,
+    /// Sleeping particles (issue 7, `crate::sleep`), m/s: a fluid particle that
+    /// has been unyielded and slower than this for `sleep_steps` steps in a row,
+    /// among fluid neighbours (within re_laplacian) that are too, is held at rest
+    /// and left out of the viscous solve until something near it moves. 0
+    /// (default) turns sleeping off; 1e-3 is a value to start from.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub sleep_speed: f64,
+    /// Steps in a row a particle must be a sleep candidate before it sleeps
+    /// (again, after a wake-up). 1..=30000, default 20.
+    #[serde(
+        default = "default_sleep_steps",
+        skip_serializing_if = "is_default_sleep_steps"
+    )]
+    pub sleep_steps: u32,
 }
 
 fn default_re_n() -> f64 {
@@ -438,6 +452,15 @@ fn default_max_particles() -> u64 {
 fn default_true() -> bool {
     true
 }
+fn default_sleep_steps() -> u32 {
+    20
+}
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+fn is_default_sleep_steps(v: &u32) -> bool {
+    *v == default_sleep_steps()
+}
 
 impl Default for SolverSpec {
     fn default() -> Self {
@@ -459,6 +482,8 @@ impl Default for SolverSpec {
             restitution: default_restitution(),
             max_particles: default_max_particles(),
             smooth_strain_rate: default_true(),
+            sleep_speed: 0.0,
+            sleep_steps: default_sleep_steps(),
         }
     }
 }

@@ -358,6 +358,17 @@ pub(super) fn validate(s: &Scene) -> R {
     }
     in_range("solver.collision_distance", v.collision_distance, 0.0, 1.0)?;
     in_range("solver.restitution", v.restitution, 0.0, 1.0)?;
+    non_negative("solver.sleep_speed", v.sleep_speed)?;
+    if v.sleep_steps == 0 || v.sleep_steps > crate::sleep::MAX_SLEEP_STEPS {
+        return Err(SceneError::invalid(
+            "solver.sleep_steps",
+            format!(
+                "must lie in 1..={}, got {}",
+                crate::sleep::MAX_SLEEP_STEPS,
+                v.sleep_steps
+            ),
+        ));
+    }
     if v.max_particles == 0 || v.max_particles > MAX_PARTICLES_CEILING {
         return Err(SceneError::invalid(
             "solver.max_particles",
