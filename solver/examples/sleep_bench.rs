@@ -94,6 +94,20 @@ fn main() {
                 visc_it as f64 / s,
                 asleep_steps as f64 / s
             );
+            // FNV-1a over ids, positions, velocities, pressures sorted by id
+            let mut ps = sim.fluid_particles();
+            ps.sort_by_key(|p| p.id);
+            let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+            for p in &ps {
+                let words = [p.id as u64, p.pressure.to_bits()];
+                let xs = p.position.iter().chain(&p.velocity).map(|v| v.to_bits());
+                for w in words.into_iter().chain(xs) {
+                    for b in w.to_le_bytes() {
+                        hash = (hash ^ b as u64).wrapping_mul(0x100_0000_01b3);
+                    }
+                }
+            }
+            println!("  state_hash={hash:016x}");
             println!(
                 "  end t={:.3} n={} sleeping={} flow={:.4} front={:.4} vmax={:.3e} ke={:.3e} escaped={} poured={:.5e} heights(0.25..2.75 m)=[{}]",
                 o.time_s,

@@ -146,31 +146,25 @@ impl Sleep {
             wake_all(p);
             return;
         };
+        // Scattered from the fast particles (few where most sleep) to their
+        // neighbours: the fluid rows of the list are symmetric (same cutoff,
+        // same positions), so this is the gather "a sleeper with a fast awake
+        // neighbour" in O(fast x neighbours). A particle woken here has
+        // velocity 0 and wakes nobody in turn.
         let fs = p.fluid_start();
         let (r2, v2) = (prm.radius * prm.radius, prm.speed * prm.speed);
-        let mut next = std::mem::take(&mut self.scratch);
-        next.resize(p.n_fluid(), 0);
-        let (pos, vel, rest) = (&p.pos, &p.vel, &p.rest);
-        par::fill(&mut next, |f| {
-            let r = rest[f];
-            if !asleep(r) {
-                return r;
+        for f in 0..p.n_fluid() {
+            let i = fs + f;
+            if asleep(p.rest[f]) || p.vel[i].norm_squared() <= v2 {
+                continue;
             }
-            let xi = pos[fs + f];
-            for &j in nbr.of(fs + f) {
+            for &j in nbr.of(i) {
                 let j = j as usize;
-                if j >= fs
-                    && !asleep(rest[j - fs])
-                    && vel[j].norm_squared() > v2
-                    && (pos[j] - xi).norm_squared() < r2
-                {
-                    return 0;
+                if j >= fs && asleep(p.rest[j - fs]) && (p.pos[j] - p.pos[i]).norm_squared() < r2 {
+                    p.rest[j - fs] = 0;
                 }
             }
-            r
-        });
-        p.rest.copy_from_slice(&next);
-        self.scratch = next;
+        }
     }
 
     /// After the rheology fields of the step (`p.derived.unyielded`): count
@@ -277,19 +271,31 @@ impl Sleep {
         let nf = p.n_fluid();
         let inv_rho = 1.0 / density;
         let acc = |f: usize| gravity - grad[f] * inv_rho;
-        // the mean cannot exceed the bound where no single value does
-        let a_max = par::max(nf, |f| acc(f).norm());
-        if a_max <= prm.wake_accel {
-            return;
-        }
+        // Only a sleeper within re_l of a particle above the bound (or above
+        // it itself) can have a mean above it: mark those from the few hot
+        // particles (the fluid rows of the list are symmetric), then take the
+        // mean there.
         let re = prm.radius;
-        let mut next = std::mem::take(&mut self.scratch);
-        next.resize(nf, 0);
-        let rest = &p.rest;
-        par::fill(&mut next, |f| {
-            let r = rest[f];
-            if !asleep(r) {
-                return r;
+        let hot = |f: usize| acc(f).norm() > prm.wake_accel;
+        let mut mark = std::mem::take(&mut self.scratch);
+        mark.clear();
+        mark.resize(nf, 0);
+        for f in 0..nf {
+            if !hot(f) {
+                continue;
+            }
+            mark[f] = 1;
+            let xi = x_star[fs + f];
+            for &j in nbr.of(fs + f) {
+                let j = j as usize;
+                if j >= fs && weight_sq((x_star[j] - xi).norm_squared(), re) != 0.0 {
+                    mark[j - fs] = 1;
+                }
+            }
+        }
+        for f in 0..nf {
+            if mark[f] == 0 || !asleep(p.rest[f]) {
+                continue;
             }
             let xi = x_star[fs + f];
             let (mut num, mut den) = (acc(f), 1.0);
@@ -305,19 +311,11 @@ impl Sleep {
                 }
             }
             if (num / den).norm() > prm.wake_accel {
-                0
-            } else {
-                r
+                p.rest[f] = 0;
+                self.n_asleep -= 1;
             }
-        });
-        let woken = rest
-            .iter()
-            .zip(&next)
-            .filter(|(a, b)| asleep(**a) && !asleep(**b))
-            .count();
-        self.n_asleep -= woken;
-        p.rest.copy_from_slice(&next);
-        self.scratch = next;
+        }
+        self.scratch = mark;
     }
 
     /// The end of the step (after the correction, the collision guard and

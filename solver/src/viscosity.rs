@@ -61,6 +61,10 @@ pub fn wall_distances<const D: usize>(p: &Particles<D>, nbr: &NeighborList, out:
     let fs = p.fluid_start();
     out.resize(p.n_fluid(), f64::INFINITY);
     par::fill(out, |f| {
+        if p.is_asleep(f) {
+            // read only for the rows of awake particles
+            return f64::INFINITY;
+        }
         let i = fs + f;
         let xi = p.pos[i];
         let mut best = f64::INFINITY;
