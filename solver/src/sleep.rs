@@ -19,8 +19,12 @@
 //! viscous solve it is not an unknown but a Dirichlet `u = 0` neighbour, like a
 //! wall particle at rest, so the system shrinks to the awake particles. It
 //! still counts in the number density and has a pressure unknown in the PPE
-//! (it carries weight), but neither the collision guard nor the pressure
-//! correction moves it.
+//! (it carries weight), with the prediction `u* = dt g` of a body at rest:
+//! with `u* = 0` the source term vanished inside a sleeping body, its
+//! pressure decayed towards zero within a few steps and the pressure test
+//! below woke everything (measured on rest-layer.toml). Its corrected state
+//! is discarded at the end of the step (`Sleep::hold`), so neither the
+//! collision guard nor the pressure correction moves it.
 //!
 //! Wake-up (the counter drops to 0, so it stays awake at least `sleep_steps`):
 //! - an awake fluid neighbour within re_laplacian faster than `sleep_speed`
@@ -28,8 +32,9 @@
 //!   poured particles arriving and any flow reaching the sleeping region; the
 //!   wake front advances one neighbourhood, 3.1 l0, per step);
 //! - a gate opening (every particle wakes: the support of the body changes);
-//! - the unbalanced acceleration `g - grad p / rho` of the new pressure on it
-//!   exceeding [`SleepParams::wake_accel`] = `tau_y / (rho re_l)`: a sleeping
+//! - the unbalanced acceleration `g - grad p / rho` of the new pressure,
+//!   averaged over its neighbourhood (radius re_l), exceeding
+//!   [`SleepParams::wake_accel`] = `tau_y / (rho re_l)`: a sleeping
 //!   neighbourhood is a rigid plug, and a plug of radius re_l can balance a net
 //!   body force density of at most about `tau_y / re_l` (a stress difference of
 //!   tau_y across it) before its stress exceeds the yield stress;
@@ -37,8 +42,17 @@
 //!
 //! What it changes: the bi-viscous law never stops (an unyielded plug creeps
 //! at up to about `pi_c` times its depth); a sleeping particle does stop. So
-//! results with sleep on differ from sleep off by that creep, bounded by
-//! `sleep_speed`; docs/BENCH.md has the measured differences.
+//! results with sleep on differ from sleep off by the creep of the sleeping
+//! particles, each slower than `sleep_speed` when it fell asleep;
+//! docs/BENCH.md has the measured differences.
+//!
+//! Choosing `sleep_speed`: a sleeping region is a no-slip wall at rest for its
+//! awake neighbours, so an awake particle beside it moving at `v` shows a
+//! strain rate of about `v / l0`; above `pi_c` it counts as yielded, and
+//! neither it nor its neighbours fall asleep. Creep faster than about
+//! `pi_c l0` (0.6 mm/s for 125 Pa, 50 Pa s, beta 0.02, l0 12.5 mm) therefore
+//! stays partly awake whatever `sleep_speed` is; a resting body (0.1 mm/s in
+//! rest-layer.toml) sleeps whole at 1 mm/s.
 
 use nalgebra::SVector;
 

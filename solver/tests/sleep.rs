@@ -422,3 +422,70 @@ fn restore_with_sleepers_replays_the_same_bits() {
     assert!(a == all_bits(&sim), "replay after restore differs");
     assert_eq!(asleep_a, sim.observables().sleeping_particles);
 }
+
+/// 3D: a concrete layer 0.1 x 0.1 x 0.05 m at rest in a closed box (l0 = 12.5
+/// mm, 256 particles) falls asleep with sleep on, as the 2D layer does, and
+/// keeps the invariants.
+#[test]
+fn three_d_layer_falls_asleep() {
+    let text = r#"
+name = "rest-layer-3d"
+dimension = 3
+particle_spacing = 0.0125
+gravity = [0.0, 0.0, -9.81]
+[material]
+density = 2300.0
+yield_stress = 125.0
+plastic_viscosity = 50.0
+[[walls]]
+shape = "box"
+min = [-0.1, -0.1, -0.1]
+max = [0.2, 0.2, 0.0]
+[[walls]]
+shape = "box"
+min = [-0.1, -0.1, -0.1]
+max = [0.0, 0.2, 0.1]
+[[walls]]
+shape = "box"
+min = [0.1, -0.1, -0.1]
+max = [0.2, 0.2, 0.1]
+[[walls]]
+shape = "box"
+min = [-0.1, -0.1, -0.1]
+max = [0.2, 0.0, 0.1]
+[[walls]]
+shape = "box"
+min = [-0.1, 0.1, -0.1]
+max = [0.2, 0.2, 0.1]
+[[fluid]]
+min = [0.0, 0.0, 0.0]
+max = [0.1, 0.1, 0.05]
+[time]
+end_time = 0.5
+[solver]
+sleep_speed = 1e-3
+"#;
+    let s = Scene::from_toml_str(text).unwrap();
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let n = sim.observables().particle_count;
+    assert_eq!(n, 256);
+    sim.advance_to(0.5).unwrap();
+    let o = sim.observables();
+    eprintln!(
+        "3D layer: {} of {n} asleep, vmax {:.2e}",
+        o.sleeping_particles, o.max_speed_m_s
+    );
+    assert_eq!(o.escaped_particles, 0);
+    assert_eq!(o.particle_count, n);
+    assert!(sim.fluid_particles().iter().all(|p| p
+        .position
+        .iter()
+        .chain(&p.velocity)
+        .all(|v| v.is_finite())));
+    assert!(
+        o.sleeping_particles * 10 >= n * 9,
+        "{} of {n} asleep",
+        o.sleeping_particles
+    );
+    assert!(o.max_speed_m_s < 1e-3, "vmax {}", o.max_speed_m_s);
+}
