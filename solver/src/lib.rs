@@ -40,6 +40,7 @@ pub mod scene;
 pub mod setup;
 pub mod shifting;
 pub mod simulation;
+pub mod sleep;
 pub mod solver;
 pub mod spread;
 pub mod validate;

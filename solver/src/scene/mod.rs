@@ -411,6 +411,20 @@ pub struct SolverSpec {
     /// the sum that spreads crowded neighbours apart. Default 0.3; 0 turns it off.
     #[serde(default = "default_shifting")]
     pub particle_shifting: f64,
+    /// Sleeping particles (issue 7, `crate::sleep`), m/s: a fluid particle that
+    /// has been unyielded and slower than this for `sleep_steps` steps in a row,
+    /// among fluid neighbours (within re_laplacian) that are too, is held at rest
+    /// and left out of the viscous solve until something near it moves. 0
+    /// (default) turns sleeping off; 1e-3 is a value to start from.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub sleep_speed: f64,
+    /// Steps in a row a particle must be a sleep candidate before it sleeps
+    /// (again, after a wake-up). 1..=30000, default 20.
+    #[serde(
+        default = "default_sleep_steps",
+        skip_serializing_if = "is_default_sleep_steps"
+    )]
+    pub sleep_steps: u32,
 }
 
 fn default_re_n() -> f64 {
@@ -451,6 +465,15 @@ fn default_shifting() -> f64 {
 fn default_true() -> bool {
     true
 }
+fn default_sleep_steps() -> u32 {
+    20
+}
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+fn is_default_sleep_steps(v: &u32) -> bool {
+    *v == default_sleep_steps()
+}
 
 impl Default for SolverSpec {
     fn default() -> Self {
@@ -473,6 +496,8 @@ impl Default for SolverSpec {
             max_particles: default_max_particles(),
             particle_shifting: default_shifting(),
             smooth_strain_rate: default_true(),
+            sleep_speed: 0.0,
+            sleep_steps: default_sleep_steps(),
         }
     }
 }
