@@ -228,8 +228,11 @@ fn settled_layer_falls_asleep_and_stays_at_rest() {
 }
 
 /// A 0.25 m x 0.075 m layer (rest-layer.toml) in a box 0.6 m high, and a
-/// 0.1 m x 0.075 m block of the same concrete on a shelf (a gate) 0.3 m above
-/// it; the shelf is removed at `drop_time`.
+/// 0.1 m x 0.075 m block of the same concrete on a shelf (a gate across the
+/// whole box) 0.3 m above it; the shelf is removed at `drop_time`. The block
+/// slumps on the shelf (its weight is above yield), so the shelf spans the box:
+/// with a narrower one, concrete dripped off its edges onto the layer before
+/// the drop (with particle shifting, by 0.9 s) and kept it awake.
 fn drop_scene(speed: f64, drop_time: f64) -> Scene {
     let text = format!(
         r#"
@@ -260,8 +263,8 @@ min = [0.25, -0.1]
 max = [0.35, 0.6]
 
 [[gates]]
-min = [0.05, 0.325]
-max = [0.2, 0.375]
+min = [0.0, 0.325]
+max = [0.25, 0.375]
 open_time = {drop_time}
 
 [[fluid]]
@@ -302,7 +305,7 @@ fn centroid_of(sim: &Simulation, ids: &[u32]) -> [f64; 2] {
 /// asleep again while the deposit still creeps at about 2 mm/s (bi-viscous
 /// creep, above `sleep_speed`), and the deposit matches the run without sleep:
 /// the block's centroid within 1 mm, the surface heights every 2.5 cm within
-/// l0/5 = 2.5 mm, the peak speed within 2 % (measured: 0.05 mm, 0.4 mm and
+/// l0/5 = 2.5 mm, the peak speed within 2 % (measured: 0.04 mm, 2.1 mm and
 /// 0.0 %). Invariants as in hard_cases.rs.
 #[test]
 fn a_block_dropped_onto_the_sleeping_layer_wakes_it() {
