@@ -10,6 +10,9 @@
 //! 4. the invariants of the hard cases (finite, nothing escaped, count
 //!    conserved, inside the walls, no energy gain) hold with sleep on.
 
+mod common;
+
+use common::{all_bits, Checker};
 use concrete_mps::{Scene, Simulation};
 
 fn hard_scene(name: &str) -> Scene {
@@ -23,120 +26,6 @@ fn with_sleep(mut s: Scene, speed: f64) -> Scene {
     s.solver.sleep_speed = speed;
     s.validate().unwrap();
     s
-}
-
-/// Ids, positions, velocities, pressures of the fluid (sorted by id) and the
-/// main observables, as bits.
-fn all_bits(sim: &Simulation) -> Vec<u64> {
-    let mut ps = sim.fluid_particles();
-    ps.sort_by_key(|p| p.id);
-    let mut v = Vec::new();
-    for p in &ps {
-        v.push(p.id as u64);
-        for x in p.position.iter().chain(&p.velocity) {
-            v.push(x.to_bits());
-        }
-        v.push(p.pressure.to_bits());
-        v.push(p.unyielded as u64);
-    }
-    let o = sim.observables();
-    for x in [
-        o.time_s,
-        o.flow_distance_m,
-        o.kinetic_energy_j,
-        o.unyielded_fraction,
-    ] {
-        v.push(x.to_bits());
-    }
-    v.push(o.steps);
-    v
-}
-
-/// Invariants of hard_cases.rs, for a scene without inlet: finite, nothing
-/// escaped, the count unchanged, inside the walls' bounding box (top open),
-/// and the mechanical energy not above `e_max`.
-struct Invariants {
-    n0: usize,
-    lo: [f64; 3],
-    hi: [f64; 3],
-    e_max: f64,
-}
-
-fn mechanical_energy(sim: &Simulation) -> f64 {
-    let s = sim.scene();
-    let m = s.material.density * s.particle_volume();
-    let g = s.gravity[1];
-    let o = sim.observables();
-    o.kinetic_energy_j
-        - m * g
-            * sim
-                .fluid_particles()
-                .iter()
-                .map(|p| p.position[1])
-                .sum::<f64>()
-}
-
-impl Invariants {
-    fn new(sim: &Simulation, energy_slack: f64) -> Self {
-        let walls = sim.wall_positions();
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for w in &walls {
-            for k in 0..3 {
-                lo[k] = lo[k].min(w[k]);
-                hi[k] = hi[k].max(w[k]);
-            }
-        }
-        let e0 = mechanical_energy(sim);
-        Invariants {
-            n0: sim.observables().particle_count,
-            lo,
-            hi,
-            e_max: e0 + energy_slack * e0.abs(),
-        }
-    }
-
-    fn check(&self, sim: &Simulation, label: &str) {
-        let o = sim.observables();
-        let t = o.time_s;
-        assert!(
-            [o.kinetic_energy_j, o.max_speed_m_s, o.flow_distance_m]
-                .iter()
-                .all(|v| v.is_finite()),
-            "{label}: t = {t}: non-finite observable {o:?}"
-        );
-        assert_eq!(o.escaped_particles, 0, "{label}: t = {t}: escaped");
-        assert_eq!(o.particle_count, self.n0, "{label}: t = {t}: count changed");
-        let ps = sim.fluid_particles();
-        assert_eq!(ps.len(), self.n0, "{label}: t = {t}");
-        for p in &ps {
-            assert!(
-                p.position
-                    .iter()
-                    .chain(&p.velocity)
-                    .chain([&p.pressure])
-                    .all(|v| v.is_finite()),
-                "{label}: t = {t}: particle {} not finite",
-                p.id
-            );
-            // sideways and below: inside the wall particles (the top is open)
-            for k in 0..sim.dimension() {
-                let top = k == 1;
-                assert!(
-                    p.position[k] >= self.lo[k] && (top || p.position[k] <= self.hi[k]),
-                    "{label}: t = {t}: particle {} at {:?} outside the walls",
-                    p.id,
-                    p.position
-                );
-            }
-        }
-        let e = mechanical_energy(sim);
-        assert!(
-            e <= self.e_max,
-            "{label}: t = {t}: mechanical energy {e:e} J above {:e} J",
-            self.e_max
-        );
-    }
 }
 
 /// Case 1: sleep off is the default and changes nothing: the scene with the fields
@@ -182,7 +71,8 @@ fn sleep_off_is_bit_identical_to_the_field_absent() {
 fn settled_layer_falls_asleep_and_stays_at_rest() {
     let s = with_sleep(hard_scene("rest-layer"), 1e-3);
     let mut sim = Simulation::from_scene(&s).unwrap();
-    let inv = Invariants::new(&sim, 1e-3);
+    let mut inv = Checker::new("rest layer, sleep on", &sim);
+    inv.tol = 1e-3;
     let n = sim.observables().particle_count;
     let mut peak: f64 = 0.0;
     let mut frozen: Option<Vec<u64>> = None;
@@ -190,7 +80,7 @@ fn settled_layer_falls_asleep_and_stays_at_rest() {
     while t < 4.0 - 1e-9 {
         t += 0.5;
         sim.advance_to(t).unwrap();
-        inv.check(&sim, "rest layer, sleep on");
+        inv.check(&sim, 0.0);
         let o = sim.observables();
         peak = peak.max(o.max_speed_m_s);
         eprintln!(
@@ -306,7 +196,7 @@ fn centroid_of(sim: &Simulation, ids: &[u32]) -> [f64; 2] {
 /// creep, above `sleep_speed`), and the deposit matches the run without sleep:
 /// the block's centroid within 1 mm, the surface heights every 2.5 cm within
 /// l0/5 = 2.5 mm, the peak speed within 2 % (measured: 0.04 mm, 2.1 mm and
-/// 0.0 %). Invariants as in hard_cases.rs.
+/// 0.0 %). Invariants checked by hard_cases.rs's checker (tests/common).
 #[test]
 fn a_block_dropped_onto_the_sleeping_layer_wakes_it() {
     let drop = 1.0;
@@ -325,7 +215,8 @@ fn a_block_dropped_onto_the_sleeping_layer_wakes_it() {
         block.sort_unstable();
         assert_eq!(block.len(), 48);
         // the shelf releases potential energy: no more than it holds
-        let inv = Invariants::new(&sim, 1e-3);
+        let mut inv = Checker::new(&format!("block drop, sleep {speed}"), &sim);
+        inv.tol = 1e-3;
         let mut sleeping = Vec::new();
         let mut peak: f64 = 0.0;
         let mut t: f64 = 0.0;
@@ -335,7 +226,7 @@ fn a_block_dropped_onto_the_sleeping_layer_wakes_it() {
                 sim.advance_to(t).unwrap();
                 peak = peak.max(sim.observables().max_speed_m_s);
             }
-            inv.check(&sim, &format!("block drop, sleep {speed}"));
+            inv.check(&sim, 0.0);
             sleeping.push(sim.observables().sleeping_particles);
         }
         let probes: Vec<f64> = (0..10).map(|k| 0.0125 + 0.025 * k as f64).collect();
