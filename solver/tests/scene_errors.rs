@@ -237,3 +237,26 @@ fn bad_api_values_are_refused_and_state_kept() {
         "refused values must leave the state unchanged"
     );
 }
+
+#[test]
+fn particle_shifting_out_of_range_names_its_field() {
+    let with = |value: &str| {
+        let text = format!(
+            "{}\n[solver]\nparticle_shifting = {value}\n",
+            builtin_text("lflow").unwrap()
+        );
+        Scene::from_toml_str(&text)
+    };
+    for bad in ["-0.1", "nan", "inf", "20.0"] {
+        let err = with(bad).expect_err(bad);
+        let msg = err.to_string();
+        assert_eq!(field_of(err), "solver.particle_shifting", "{bad}: {msg}");
+    }
+    assert_eq!(with("0.0").unwrap().solver.particle_shifting, 0.0);
+    // the default when the field is absent
+    let default = Scene::from_toml_str(builtin_text("lflow").unwrap()).unwrap();
+    assert_eq!(
+        default.solver.particle_shifting,
+        concrete_mps::scene::DEFAULT_PARTICLE_SHIFTING
+    );
+}
