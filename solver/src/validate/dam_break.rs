@@ -33,7 +33,7 @@ pub const QUICK: &[f64] = &[A / 10.0];
 /// Issue threshold at the finest resolution.
 pub const THRESHOLD: f64 = 0.10;
 /// Quick threshold at a/10 (10 particles across the column): a regression bound
-/// (measured 13.8 % when set), not an accuracy claim.
+/// (measured 13.8 % when set, 13.5 % with particle shifting), not an accuracy claim.
 pub const QUICK_THRESHOLD: f64 = 0.20;
 
 pub fn run(quick: bool, emit: &mut dyn FnMut(Row)) -> Result<(), String> {

@@ -67,7 +67,8 @@ pub const QUICK: &[f64] = &[0.01];
 pub const THRESHOLD: f64 = 0.03;
 pub const PLUG_THRESHOLD_L0: f64 = 1.0;
 /// Quick bound at l0 = 10 mm (a regression bound: measured 8.2 % with the
-/// gravity-after split, 3.4 % with the incremental one).
+/// gravity-after split, 3.4 % with the incremental one, 4.8 % with particle
+/// shifting at its default C = 0.3).
 pub const QUICK_THRESHOLD: f64 = 0.06;
 /// The resting case passes when the middle of the layer stays below this
 /// fraction of the Newtonian speed (the yield stress holds it); the bi-viscous

@@ -73,9 +73,9 @@ pub const QUICK: &[Variant] = &[bingham(0.02, 0.02), bingham(0.02, 0.001)];
 /// Issue threshold on the run-out, at the smallest beta.
 pub const THRESHOLD: f64 = 0.05;
 /// Quick threshold at l0 = 20 mm (4 s): a regression bound, not an accuracy
-/// claim. Measured 14.2 % on the mirrored column (run-out 0.738 m; 15.0 % with
-/// the back wall).
-pub const QUICK_THRESHOLD: f64 = 0.20;
+/// claim. Measured 14.2 % on the mirrored column before particle shifting
+/// (run-out 0.738 m), 5.05 % with it (the default C = 0.3).
+pub const QUICK_THRESHOLD: f64 = 0.10;
 
 /// Theoretical arrest run-out (m) of a release of area `a` (m2).
 pub fn arrest_runout(a: f64, rho: f64, g: f64, tau: f64) -> f64 {
