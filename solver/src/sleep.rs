@@ -128,13 +128,36 @@ pub struct Sleep {
     /// Sleeping particles after the last `settle` / correction.
     n_asleep: usize,
     scratch: Vec<u16>,
+    /// The counters at the start of the step ([`Sleep::save`]), put back when
+    /// the step is refused ([`Sleep::restore`]).
+    saved: Vec<u16>,
 }
 
 impl Sleep {
     /// Heap bytes (capacities).
     pub fn heap_bytes(&self) -> usize {
         use crate::mem::vec_bytes;
-        vec_bytes(&self.awake.rows) + vec_bytes(&self.awake.col) + vec_bytes(&self.scratch)
+        vec_bytes(&self.awake.rows)
+            + vec_bytes(&self.awake.col)
+            + vec_bytes(&self.scratch)
+            + vec_bytes(&self.saved)
+    }
+
+    /// Keep the counters of the step's start (after the particle sort), when
+    /// sleeping is on or some particle still sleeps.
+    pub fn save<const D: usize>(&mut self, prm: Option<&SleepParams>, p: &Particles<D>) {
+        self.saved.clear();
+        if prm.is_some() || p.rest.iter().any(|r| *r != 0) {
+            self.saved.extend_from_slice(&p.rest);
+        }
+    }
+
+    /// A refused step: the counters as [`Sleep::save`] kept them, so a retry
+    /// of the step replays it.
+    pub fn restore<const D: usize>(&mut self, p: &mut Particles<D>) {
+        if self.saved.len() == p.rest.len() {
+            p.rest.copy_from_slice(&self.saved);
+        }
     }
 
     /// The unknown map for the viscous solve (`None`: every fluid particle).
@@ -232,11 +255,9 @@ impl Sleep {
                 r | ASLEEP
             });
         }
-        for f in 0..nf {
-            if asleep(next[f]) && !asleep(p.rest[f]) {
-                p.vel[fs + f] = SVector::zeros();
-            }
-        }
+        // A particle that falls asleep keeps its (small) velocity in `p.vel`
+        // until the step is accepted: nothing reads it before `hold` sets
+        // its corrected velocity to 0, and a refused step leaves it as it was.
         p.rest.copy_from_slice(&next);
         self.scratch = next;
         self.n_asleep = p.rest.iter().filter(|r| asleep(**r)).count();

@@ -549,6 +549,7 @@ impl<const D: usize> Solver<D> {
             &self.rheology,
             self.material.density,
         );
+        self.sleep.save(sleep_prm.as_ref(), &self.p);
         self.sleep.wake(sleep_prm.as_ref(), &mut self.p, &self.nbr);
         let t1 = std::time::Instant::now();
 
@@ -668,6 +669,7 @@ impl<const D: usize> Solver<D> {
         // 6. divergence check: refuse the step, keep the previous state
         let finite = |v: &SVector<f64, D>| v.iter().all(|c| c.is_finite());
         if !(self.u_star.iter().all(finite) && self.x_star[fs..].iter().all(finite)) {
+            self.sleep.restore(&mut self.p);
             return Err(SimError::Diverged {
                 time: self.time,
                 reason: "a particle position or velocity became non-finite".into(),
@@ -1059,5 +1061,40 @@ mod tests {
         assert!(matches!(err, SimError::Diverged { .. }), "{err}");
         assert_eq!(by_id(&s), before);
         assert_eq!((s.time, s.steps), (t, steps));
+    }
+
+    /// With sleeping on, a refused step also leaves the sleep counters and the
+    /// velocities of the particles it would have put to sleep.
+    #[test]
+    fn a_refused_step_leaves_the_sleep_state() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../examples/scenes/hard/rest-layer.toml");
+        let mut scene = Scene::load(path.to_str().unwrap()).unwrap();
+        scene.solver.sleep_speed = 1e-3;
+        scene.validate().unwrap();
+        let mut s = Solver::<2>::new(&scene).unwrap();
+        // until the counters run and the first particles are about to sleep
+        let steps = scene.solver.sleep_steps;
+        while !s.p.rest.iter().any(|r| u32::from(*r) == steps - 1) {
+            s.step(1.0).unwrap();
+            assert!(s.time < 2.0, "no particle became a sleep candidate");
+        }
+        let fs = s.p.fluid_start();
+        s.p.pressure[fs] = f64::NAN;
+        let state = |s: &Solver<2>| {
+            let fs = s.p.fluid_start();
+            let mut v: Vec<(u32, u16, [u64; 4])> = (fs..s.p.len())
+                .map(|i| {
+                    let (x, u) = (s.p.pos[i], s.p.vel[i]);
+                    let bits = [x[0], x[1], u[0], u[1]].map(f64::to_bits);
+                    (s.p.id[i], s.p.rest[i - fs], bits)
+                })
+                .collect();
+            v.sort();
+            v
+        };
+        let before = state(&s);
+        s.step(1.0).expect_err("the step should be refused");
+        assert_eq!(state(&s), before);
     }
 }
