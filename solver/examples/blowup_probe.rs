@@ -8,11 +8,18 @@
 //! `cargo run --release -p concrete-mps --example blowup_probe -- mirrored-slump:0.005:0 212 227`
 //! shows the blow-up that `hard_cases::mirrored_slump_at_5_mm_stays_finite`
 //! guards against (shifting off).
+//!
+//! `blowup_probe SCENE FROM TO ID` follows particle ID instead: per step its
+//! position, velocity and pressure and the largest fluid speed. The
+//! hydrostatic surface hop of the issue 2 note:
+//! `blowup_probe hyd12.toml 1250 1420 1714` (hydrostatic.toml at
+//! `particle_spacing = 0.012`): a top-row particle rises 0.6 l0 and falls back
+//! to the row below within 0.2 s at up to 0.23 m/s.
 use concrete_mps::{Scene, Simulation};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 4 {
-        eprintln!("usage: blowup_probe SCENE FROM TO");
+        eprintln!("usage: blowup_probe SCENE FROM TO [ID]");
         std::process::exit(2);
     }
     let scene = match args[1].strip_prefix("mirrored-slump:") {
@@ -32,6 +39,10 @@ fn main() {
     let mut sim = Simulation::from_scene(&scene).unwrap();
     while sim.observables().steps < from {
         sim.step().unwrap();
+    }
+    if let Some(id) = args.get(4) {
+        track(&mut sim, to, id.parse().expect("particle id"));
+        return;
     }
     while sim.observables().steps < to {
         sim.step().unwrap();
@@ -91,6 +102,33 @@ fn main() {
             "step {} t {:.5} dt {:.2e} vmax {:.3} at ({:.4},{:.4}) id {} | pmax {:.0} at ({:.4},{:.4}) | ppe {} conv {} visc {}",
             o.steps, o.time_s, o.dt_s, o.max_speed_m_s, fast.position[0], fast.position[1], fast.id,
             pmax, ppos.position[0], ppos.position[1], o.ppe_iterations, o.ppe_converged, o.viscosity_iterations
+        );
+    }
+}
+
+/// Per step until step `to`: particle `id` and the largest fluid speed.
+fn track(sim: &mut Simulation, to: u64, id: u32) {
+    while sim.observables().steps < to {
+        sim.step().unwrap();
+        let ps = sim.fluid_particles();
+        let Some(p) = ps.iter().find(|p| p.id == id) else {
+            eprintln!("no fluid particle {id}");
+            return;
+        };
+        let vmax = ps
+            .iter()
+            .map(|p| p.velocity.iter().map(|v| v * v).sum::<f64>().sqrt())
+            .fold(0.0, f64::max);
+        println!(
+            "{} t {:.4} y {:.5} x {:.5} vx {:.4} vy {:.4} p {:.1} | vmax {:.3}",
+            sim.observables().steps,
+            sim.time(),
+            p.position[1],
+            p.position[0],
+            p.velocity[0],
+            p.velocity[1],
+            p.pressure,
+            vmax
         );
     }
 }
