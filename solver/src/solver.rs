@@ -81,6 +81,18 @@ pub struct Solver<const D: usize> {
     cells: GroupCells,
     walls_sorted: bool,
     nbr: NeighborList,
+    /// Reuse of `nbr` over steps (a Verlet list; issue 7): the skin the list
+    /// was built with (its cutoff less the larger effective radius), the fluid
+    /// count then, and an upper bound of how far any fluid particle has moved
+    /// since (the sum of each step's largest displacement).
+    nbr_skin: f64,
+    nbr_fluid: usize,
+    nbr_drift: f64,
+    /// Neighbour-list builds so far (the other steps kept the list).
+    nbr_builds: u64,
+    /// Set by [`Solver::state_bytes`]: the next step builds a fresh list, as a
+    /// run restored from that snapshot does, so the two stay bit-identical.
+    nbr_rebuild: std::sync::atomic::AtomicBool,
     /// The pairs of `nbr` within re_n, which the re_n operators (gradients,
     /// strain rate, number density) walk: at the current positions until the
     /// viscous prediction, then (rebuilt in the same buffers) at x*. Nothing
@@ -183,6 +195,11 @@ impl<const D: usize> Solver<D> {
             cells: GroupCells::default(),
             walls_sorted: false,
             nbr: NeighborList::default(),
+            nbr_skin: 0.0,
+            nbr_fluid: 0,
+            nbr_drift: f64::INFINITY,
+            nbr_builds: 0,
+            nbr_rebuild: std::sync::atomic::AtomicBool::new(true),
             nbr_n: NeighborList::default(),
             filter_scratch: Vec::new(),
             x_star: Vec::new(),
@@ -264,6 +281,12 @@ impl<const D: usize> Solver<D> {
             self.ppe_sys.cg.mg_level0_bytes(),
         ));
         out
+    }
+
+    /// How many times the neighbour list has been built (at construction, at
+    /// a restore, and at the steps that could not keep the last one).
+    pub fn neighbor_builds(&self) -> u64 {
+        self.nbr_builds
     }
 
     pub fn kernel(&self) -> &Kernel {
@@ -403,6 +426,20 @@ impl<const D: usize> Solver<D> {
     /// Remove escaped fluid, sort by cell and build the neighbour list at the current positions.
     /// `vmax`: the largest fluid speed when known (any bound >= the speed of the
     /// particles that remain; it only widens the search skin).
+    ///
+    /// The list of the last build is kept instead (no sort, no search; only
+    /// the re_n filter runs) while it still holds every pair this step can
+    /// bring within the effective radius, with a quarter spacing to spare:
+    /// `2 drift + 2 dt (vmax + g dt) + l0 / 4 <= skin`, where drift bounds how
+    /// far any fluid particle has moved since the build (the pair moves apart
+    /// or together by at most twice that) and the middle term is the step's own
+    /// reach, the one a fresh build sizes its skin by. Walls and dummies do not
+    /// move; a gate, an inlet particle, an escaped particle or a snapshot
+    /// forces a build. A wall row exists when fluid was in an adjacent cell at
+    /// the build, i.e. within at most two cells: a wall that gains fluid there
+    /// later has that fluid beyond re + skin / 2 and gets its row at the next
+    /// build. Slow flows (a creeping deposit, water at rest) build about every
+    /// `l0 / (8 v dt)` steps; a fast one (dam break) every step, as before.
     fn prepare_neighbors(&mut self, dt: f64, vmax: Option<f64>) {
         let fs = self.p.fluid_start();
         let grid = &self.grid;
@@ -414,6 +451,26 @@ impl<const D: usize> Solver<D> {
         if n_out > 0 {
             self.escaped += n_out;
             self.p.retain(|i| i < fs || !outside[i - fs]);
+        }
+        let vmax = vmax.unwrap_or_else(|| self.fluid_vmax());
+        let l0 = self.kernel.l0;
+        let reach = 2.0 * dt * (vmax + self.gravity.norm() * dt);
+        let forced = self
+            .nbr_rebuild
+            .swap(false, std::sync::atomic::Ordering::Relaxed);
+        if !forced
+            && n_out == 0
+            && self.walls_sorted
+            && self.nbr_fluid == self.p.n_fluid()
+            && 2.0 * self.nbr_drift + reach + 0.25 * l0 <= self.nbr_skin
+        {
+            self.nbr.filter_within(
+                &self.p.pos,
+                self.kernel.re_n,
+                &mut self.filter_scratch,
+                &mut self.nbr_n,
+            );
+            return;
         }
         if !self.walls_sorted {
             let nd = self.p.n_dummy;
@@ -430,10 +487,13 @@ impl<const D: usize> Solver<D> {
         let (perm, fluid) = sort_by_cell(&self.grid, &self.p.pos[fs..], fs);
         self.p.permute_fluid(&perm);
         self.cells.fluid = fluid;
-        let vmax = vmax.unwrap_or_else(|| self.fluid_vmax());
-        let l0 = self.kernel.l0;
-        let skin = (0.5 * l0).max(2.0 * dt * (vmax + self.gravity.norm() * dt));
-        let cutoff = (self.kernel.re_n.max(self.kernel.re_l) + skin).min(self.grid.cell);
+        let skin = (0.5 * l0).max(reach);
+        let re = self.kernel.re_n.max(self.kernel.re_l);
+        let cutoff = (re + skin).min(self.grid.cell);
+        self.nbr_skin = cutoff - re;
+        self.nbr_fluid = self.p.n_fluid();
+        self.nbr_drift = 0.0;
+        self.nbr_builds += 1;
         build_list_into(
             &self.grid,
             &self.cells,
@@ -676,6 +736,8 @@ impl<const D: usize> Solver<D> {
             });
         }
         self.sleep.hold(&self.p, &mut self.u_star, &mut self.x_star);
+        let moved = par::max(nf, |f| (self.x_star[fs + f] - self.p.pos[fs + f]).norm());
+        self.nbr_drift += moved;
         self.p.pos[fs..].copy_from_slice(&self.x_star[fs..]);
         self.p.vel[fs..].copy_from_slice(&self.u_star);
 
@@ -933,6 +995,9 @@ impl<const D: usize> Solver<D> {
     }
 
     pub fn state_bytes(&self) -> Vec<u8> {
+        // the restored run builds a fresh list at its next step: so does this one
+        self.nbr_rebuild
+            .store(true, std::sync::atomic::Ordering::Relaxed);
         let st = StateRef {
             particles: &self.p,
             time: self.time,
@@ -1033,6 +1098,60 @@ mod tests {
             s.step(1.0).unwrap();
         }
         s
+    }
+
+    /// Every pair within the larger effective radius at the positions a step
+    /// ended at is in the list that step used, whether built or kept
+    /// (`prepare_neighbors`); an empty wall row has no fluid within reach.
+    fn assert_list_holds_every_pair_in_reach(s: &Solver<2>) {
+        let p = &s.p;
+        let re = s.kernel.re_n.max(s.kernel.re_l);
+        let fs = p.fluid_start();
+        for i in p.n_dummy..p.len() {
+            let row = s.nbr.of(i);
+            for j in 0..p.len() {
+                if j == i || (p.pos[j] - p.pos[i]).norm() >= re {
+                    continue;
+                }
+                if i < fs && row.is_empty() {
+                    assert!(j < fs, "wall {i} has no row but fluid {j} within re");
+                    continue;
+                }
+                assert!(row.contains(&(j as u32)), "pair ({i}, {j}) missing");
+            }
+        }
+    }
+
+    #[test]
+    fn a_kept_neighbour_list_holds_every_pair_in_reach() {
+        // lflow at 16.7 mm: the first steps flow fast (a build each step),
+        // then the column slows down and the list is kept for many steps
+        let mut s = stepped("lflow", 0.1 / 6.0, 0);
+        let steps = 1200;
+        for _ in 0..steps {
+            s.step(1.0).unwrap();
+            assert_list_holds_every_pair_in_reach(&s);
+        }
+        let builds = s.neighbor_builds();
+        assert!(
+            builds < steps / 2,
+            "{builds} builds in {steps} steps: the list is never kept"
+        );
+        assert!(builds > 5, "{builds} builds: the list is never renewed");
+    }
+
+    #[test]
+    fn a_snapshot_forces_a_fresh_list_on_both_sides() {
+        let mut a = stepped("lflow", 0.1 / 6.0, 300);
+        let bytes = a.state_bytes();
+        let mut b = stepped("lflow", 0.1 / 6.0, 0);
+        b.restore_state_bytes(&bytes).unwrap();
+        for _ in 0..50 {
+            a.step(1.0).unwrap();
+            b.step(1.0).unwrap();
+        }
+        assert_eq!(a.p.pos, b.p.pos);
+        assert_eq!(a.p.vel, b.p.vel);
     }
 
     /// Every row of the neighbour list (dummy, wall and fluid particles) is in

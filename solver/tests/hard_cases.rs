@@ -75,8 +75,20 @@ fn very_high_yield_stress_lflow_barely_moves() {
     assert!(v1000 < 0.5, "1000 Pa still moves at {v1000} m/s after 1 s");
 }
 
+/// The built-in dam break at l0 = a/8 with water viscosity and `density`, its
+/// side walls raised from 0.5 m to 1.2 m. The built-in tank is open at
+/// 0.5 m: a droplet thrown back from the run-up at the far wall (about
+/// (-1.2, 2.9) m/s at 0.4 s, apex 0.87 m) can fly over the back wall and
+/// leave the domain, a real splash that `escaped_particles` counts. In the
+/// raised tank an escaped particle can only be a leak.
 fn water_dam_break(density: f64) -> Scene {
     let mut s = Scene::load("dam-break").unwrap();
+    for w in [0, 2] {
+        match &mut s.walls[w] {
+            concrete_mps::scene::Solid::Box { max, .. } => max[1] = 1.2,
+            other => panic!("dam-break wall {w} is not a box: {other:?}"),
+        }
+    }
     s.particle_spacing = 0.146 / 8.0;
     s.material.model = concrete_mps::RheologyModel::Bingham;
     s.material.yield_stress = 0.0;
@@ -149,8 +161,12 @@ fn water_dam_break_overturning_wave_stays_finite() {
             sim.step().unwrap();
             vmax = vmax.max(sim.observables().max_speed_m_s);
         }
-        // free fall from the highest run-up (< 1 m) bounds every speed: sqrt(2 g 1 m) = 4.4 m/s
-        assert!(vmax < 6.0, "rho = {density}: max speed {vmax} m/s");
+        // Free fall from the highest run-up (< 1 m) gives sqrt(2 g 1 m) = 4.4 m/s;
+        // single particles at an impact get more for a step: 7.76 m/s (a surface
+        // particle near the floor at 1.17 s, rho 2300) and 5.26 m/s (at 0.72 s, next
+        // to a 196 kPa spike) under two summation orders of the same step. A blow-up
+        // gives 100-400 m/s (above), so 10 m/s separates the two.
+        assert!(vmax < 10.0, "rho = {density}: max speed {vmax} m/s");
         c.check(&sim, 0.0);
     }
 }
