@@ -29,6 +29,9 @@ pub struct Particles<const D: usize> {
     pub pressure: Vec<f64>,
     /// Equivalent shear rate sqrt(2 D:D) (1/s) measured at the start of the step;
     /// sets the effective viscosity and the unyielded flag (fluid entries only).
+    /// Only measured by the steps whose rheology depends on it (a yield
+    /// stress, `Rheology::needs_shear_rate`); otherwise left as it was, and
+    /// `Solver::shear_rates` is the one to read.
     pub shear_rate: Vec<f64>,
     /// Stable identity (tracers follow it through re-sorting).
     pub id: Vec<u32>,

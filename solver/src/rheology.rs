@@ -65,6 +65,15 @@ impl Rheology {
         self.model != RheologyModel::Newtonian && self.yield_stress > 0.0
     }
 
+    /// Whether the effective viscosity or the unyielded test depends on the
+    /// shear rate: only with a yield stress ([`Rheology::effective_viscosity`]
+    /// is the plastic viscosity without one, and nothing is unyielded). The
+    /// solver measures the shear rates every step only then.
+    #[inline]
+    pub fn needs_shear_rate(&self) -> bool {
+        self.has_yield_stress()
+    }
+
     /// Critical shear rate pi_c = beta tau_y / eta (seed eq. 13); 0 without yield stress.
     pub fn critical_shear_rate(&self) -> f64 {
         if !self.has_yield_stress() {

@@ -23,8 +23,11 @@ pub struct ParticleState {
     pub pressure: f64,
     /// Seed's unyielded flag (gdot < pi_c).
     pub unyielded: bool,
-    /// Equivalent shear rate gdot (1/s) of the yield test, measured at the
-    /// start of the last step.
+    /// Equivalent shear rate gdot (1/s). With a yield stress, the one of the
+    /// yield test, measured at the start of the last step (one step behind
+    /// the positions and velocities). Without one (Newtonian), where the
+    /// steps do not need it, it is measured when the particles are read, at
+    /// the current positions and velocities (`Solver::shear_rates`).
     pub shear_rate: f64,
 }
 
@@ -259,7 +262,9 @@ impl Simulation {
         dispatch!(self, s => s.observables())
     }
 
-    /// The fluid (concrete) particles.
+    /// The fluid (concrete) particles. Without a yield stress the first read
+    /// after a step measures the shear rates (the steps skip them; about the
+    /// cost of a neighbour search).
     pub fn fluid_particles(&self) -> Vec<ParticleState> {
         let mut out = Vec::new();
         self.fill_fluid_particles(&mut out);
@@ -269,6 +274,12 @@ impl Simulation {
     /// The fluid particles into a reused buffer.
     pub fn fill_fluid_particles(&self, out: &mut Vec<ParticleState>) {
         dispatch!(self, s => s.fill_fluid(out))
+    }
+
+    /// [`Simulation::fill_fluid_particles`] for readers that do not use
+    /// `shear_rate` (it is NaN): nothing is measured for them.
+    pub(crate) fn fill_fluid_particles_without_shear_rates(&self, out: &mut Vec<ParticleState>) {
+        dispatch!(self, s => s.fill_fluid_without_shear_rates(out))
     }
 
     /// Positions of the wall and dummy particles still present (gates removed once open).
@@ -312,7 +323,8 @@ impl Simulation {
             .map(|(k, _)| k)
             .unwrap_or(1);
         let l0 = self.scene.particle_spacing;
-        let ps = self.fluid_particles();
+        let mut ps = Vec::new();
+        self.fill_fluid_particles_without_shear_rates(&mut ps);
         let floor = ps
             .iter()
             .map(|p| p.position[up])
@@ -335,7 +347,7 @@ impl Simulation {
     pub fn spread_diameter(&self) -> Option<f64> {
         let c = self.scene.observe.spread_center.as_ref()?;
         let mut ps = Vec::new();
-        self.fill_fluid_particles(&mut ps);
+        self.fill_fluid_particles_without_shear_rates(&mut ps);
         let pts: Vec<[f64; 3]> = ps.iter().map(|p| p.position).collect();
         crate::spread::spread_diameter(&pts, c, self.scene.up_axis(), self.scene.particle_spacing)
     }

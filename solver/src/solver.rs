@@ -2,6 +2,8 @@
 //! viscous prediction (implicit) -> number density -> PPE -> correction ->
 //! collision guard -> observers. One neighbour list per step serves every operator.
 
+use std::sync::OnceLock;
+
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -114,6 +116,14 @@ pub struct Solver<const D: usize> {
     gdot_smooth: Vec<f64>,
     /// Distance of each fluid particle from the nearest solid surface (m).
     wall_gap: Vec<f64>,
+    /// `p.shear_rate` holds the rates the last step measured at its start
+    /// (they set its viscosity and unyielded flags): the rheology needs them
+    /// ([`Rheology::needs_shear_rate`]). When false the steps skip them and
+    /// [`Solver::shear_rates`] measures them on demand.
+    shear_rates_stepped: bool,
+    /// The rates [`Solver::shear_rates`] measured on demand at the current
+    /// state; emptied whenever the state may change (a step, a restore).
+    shear_on_demand: OnceLock<Vec<f64>>,
     /// The viscous and the PPE systems; between steps the PPE holds the
     /// matrix and factor buffers that both use in turn.
     visc_sys: MultiSystem<D>,
@@ -211,6 +221,8 @@ impl<const D: usize> Solver<D> {
             strain_raw: Vec::new(),
             gdot_smooth: Vec::new(),
             wall_gap: Vec::new(),
+            shear_rates_stepped: false,
+            shear_on_demand: OnceLock::new(),
             visc_sys: MultiSystem::with_incomplete_cholesky(),
             ppe_sys: {
                 let mut s = System::with_incomplete_cholesky();
@@ -222,8 +234,7 @@ impl<const D: usize> Solver<D> {
         };
         solver.open_due_gates();
         solver.prepare_neighbors(0.0, None);
-        solver.measure_shear_rates();
-        solver.update_rheology_fields();
+        solver.rheology_inputs();
         solver.observe();
         solver.record_tracers();
         Ok(solver)
@@ -523,6 +534,78 @@ impl<const D: usize> Solver<D> {
         par::fill(&mut d.unyielded, |f| r.is_unyielded(gdot[f]));
     }
 
+    /// What the viscous step needs of the current state besides the
+    /// velocities: the wall distances, and the effective viscosity and
+    /// unyielded flags. The shear rates that set those are measured only when
+    /// the rheology depends on them ([`Rheology::needs_shear_rate`]: a yield
+    /// stress); without, every viscosity is the plastic one, nothing is
+    /// unyielded (so nothing sleeps), and the rates are left to
+    /// [`Solver::shear_rates`].
+    fn rheology_inputs(&mut self) {
+        self.shear_on_demand = OnceLock::new();
+        self.shear_rates_stepped = self.rheology.needs_shear_rate();
+        if self.shear_rates_stepped {
+            self.measure_shear_rates();
+        } else {
+            viscosity::wall_distances(&self.p, &self.nbr, &mut self.wall_gap);
+        }
+        self.update_rheology_fields();
+    }
+
+    /// Equivalent shear rate gdot (1/s) of every fluid particle,
+    /// fluid-indexed (the order of [`Solver::particles`]).
+    ///
+    /// With a rheology that depends on it (a yield stress): the rates that
+    /// set the last step's effective viscosity and unyielded flags, measured
+    /// at the start of that step, one step behind the positions and
+    /// velocities. Without (Newtonian): the steps do not measure them, so they
+    /// are measured here, on the first call after a step, at the current
+    /// positions and velocities (those of the particles a reader gets with
+    /// them), with the bits of [`Solver::measure_shear_rates`] on a freshly
+    /// sorted neighbour list, as after a restore. A particle that has left
+    /// the domain (the next step drops it) has no neighbours and reads 0.
+    /// Kept until the state changes. Costs about a neighbour search (a
+    /// quarter of a step of the 1e4-particle dam break).
+    pub fn shear_rates(&self) -> &[f64] {
+        if self.shear_rates_stepped {
+            &self.p.shear_rate[self.p.fluid_start()..]
+        } else {
+            self.shear_on_demand
+                .get_or_init(|| self.measure_shear_rates_now())
+        }
+    }
+
+    /// [`Solver::measure_shear_rates`] at the current state, without changing
+    /// the solver. Between steps the neighbour list holds every pair within
+    /// the effective radii at the current positions (its skin covers the last
+    /// step's motion, `prepare_neighbors`), and the operators skip the pairs
+    /// beyond re_n by their zero weight, so they walk it directly instead of
+    /// its re_n filter (built at the predicted positions).
+    fn measure_shear_rates_now(&self) -> Vec<f64> {
+        let (p, k, nbr) = (&self.p, &self.kernel, &self.nbr);
+        let mut gaps = Vec::new();
+        viscosity::wall_distances(p, nbr, &mut gaps);
+        let corrected = self.spec.velocity_gradient == crate::scene::GradientForm::Corrected;
+        let mut raw = Vec::new();
+        viscosity::strain_rates(
+            k,
+            p,
+            nbr,
+            &p.vel[p.fluid_start()..],
+            &gaps,
+            corrected,
+            &mut raw,
+        );
+        let mut rates = Vec::new();
+        if self.spec.smooth_strain_rate {
+            viscosity::smooth(k, p, nbr, &raw, &mut rates);
+        } else {
+            rates.extend(raw.iter().map(viscosity::equivalent_rate));
+        }
+        sleep::keep_frozen(p, &mut rates);
+        rates
+    }
+
     /// Shear rates of the current velocities (smoothed when asked), stored per particle.
     fn measure_shear_rates(&mut self) {
         let fs = self.p.fluid_start();
@@ -594,6 +677,8 @@ impl<const D: usize> Solver<D> {
     /// neither changes before the step uses them).
     fn step_with(&mut self, limit: f64, vmax: f64, natural: f64) -> Result<(), SimError> {
         let t0 = std::time::Instant::now();
+        // whatever becomes of the step, the state may change from here
+        self.shear_on_demand = OnceLock::new();
         self.open_due_gates();
         let dt = natural.min(limit);
         if dt.is_nan() || dt <= 0.0 || !dt.is_finite() {
@@ -618,8 +703,7 @@ impl<const D: usize> Solver<D> {
         let rho = self.material.density;
 
         // 1. rheology and implicit viscous prediction
-        self.measure_shear_rates();
-        self.update_rheology_fields();
+        self.rheology_inputs();
         self.sleep
             .settle(sleep_prm.as_ref(), &mut self.p, &self.nbr);
         self.pressure_acceleration();
@@ -965,7 +1049,18 @@ impl<const D: usize> Solver<D> {
         &self.observer.arrivals
     }
 
+    /// The fluid particles, with their shear rates ([`Solver::shear_rates`]).
     pub fn fill_fluid(&self, out: &mut Vec<crate::ParticleState>) {
+        self.fill_fluid_with(out, Some(self.shear_rates()));
+    }
+
+    /// [`Solver::fill_fluid`] for readers that do not use the shear rate
+    /// (NaN there): nothing is measured.
+    pub(crate) fn fill_fluid_without_shear_rates(&self, out: &mut Vec<crate::ParticleState>) {
+        self.fill_fluid_with(out, None);
+    }
+
+    fn fill_fluid_with(&self, out: &mut Vec<crate::ParticleState>, rates: Option<&[f64]>) {
         let fs = self.p.fluid_start();
         out.clear();
         let un = &self.p.derived.unyielded;
@@ -977,7 +1072,7 @@ impl<const D: usize> Solver<D> {
                 velocity: to3(&self.p.vel[i]),
                 pressure: self.p.pressure[i],
                 unyielded: un.get(f).copied().unwrap_or(false),
-                shear_rate: self.p.shear_rate[i],
+                shear_rate: rates.map_or(f64::NAN, |r| r[f]),
             });
         }
     }
@@ -1040,8 +1135,7 @@ impl<const D: usize> Solver<D> {
         self.obs = st.obs;
         self.walls_sorted = false;
         self.prepare_neighbors(0.0, None);
-        self.measure_shear_rates();
-        self.update_rheology_fields();
+        self.rheology_inputs();
         Ok(st.material)
     }
 }
@@ -1152,6 +1246,93 @@ mod tests {
         }
         assert_eq!(a.p.pos, b.p.pos);
         assert_eq!(a.p.vel, b.p.vel);
+    }
+
+    /// Water (no yield stress) skips the shear rates in its steps; a reader
+    /// gets them measured on demand at the current state, equal (to the
+    /// order of the sums) to a step's own measurement from a fresh sort and
+    /// neighbour list (a restored copy of the state): not the stale stored
+    /// ones, not those of the start of the last step, not zeros. Concrete
+    /// still reads the rates its last step measured.
+    #[test]
+    fn water_shear_rates_are_measured_on_demand_at_the_current_state() {
+        let mut scene = Scene::builtin("dam-break").unwrap();
+        scene.particle_spacing = 0.01;
+        let mut s = Solver::<2>::new(&scene).unwrap();
+        for _ in 0..15 {
+            s.step(1.0).unwrap();
+        }
+        assert!(!s.rheology.needs_shear_rate() && !s.shear_rates_stepped);
+        fn by_id(s: &Solver<2>, rates: &[f64]) -> Vec<(u32, u64)> {
+            let fs = s.p.fluid_start();
+            assert_eq!(rates.len(), s.p.n_fluid());
+            let mut v: Vec<(u32, u64)> = (0..s.p.n_fluid())
+                .map(|f| (s.p.id[fs + f], rates[f].to_bits()))
+                .collect();
+            v.sort();
+            v
+        }
+        // the same state in a fresh solver, measured as a step measures it
+        fn eager(scene: &Scene, s: &Solver<2>) -> Vec<(u32, u64)> {
+            let mut e = Solver::<2>::new(scene).unwrap();
+            e.restore_state_bytes(&s.state_bytes()).unwrap();
+            assert_eq!(e.p.n_fluid(), s.p.n_fluid(), "nothing left the domain");
+            e.measure_shear_rates();
+            by_id(&e, &e.p.shear_rate[e.p.fluid_start()..])
+        }
+        // the same particles, the same rates but for the order of the sums
+        fn close(a: &[(u32, u64)], b: &[(u32, u64)]) -> bool {
+            a.len() == b.len()
+                && a.iter().zip(b).all(|(x, y)| {
+                    let (u, v) = (f64::from_bits(x.1), f64::from_bits(y.1));
+                    x.0 == y.0 && (u - v).abs() <= 1e-9 * u.abs().max(v.abs()) + 1e-12
+                })
+        }
+        let stale = by_id(&s, &s.p.shear_rate[s.p.fluid_start()..]);
+        let now = by_id(&s, s.shear_rates());
+        assert!(close(&now, &eager(&scene, &s)));
+        assert_ne!(now, stale);
+        let moving = now.iter().filter(|(_, g)| f64::from_bits(*g) > 1.0).count();
+        assert!(
+            moving > now.len() / 2,
+            "{moving} of {} above 1/s",
+            now.len()
+        );
+        // the particles a reader sees carry them
+        let mut ps = Vec::new();
+        s.fill_fluid(&mut ps);
+        let mut read: Vec<(u32, u64)> = ps.iter().map(|p| (p.id, p.shear_rate.to_bits())).collect();
+        read.sort();
+        assert_eq!(read, now);
+        // one step on, they follow the state
+        s.step(1.0).unwrap();
+        let next = by_id(&s, s.shear_rates());
+        assert_ne!(next, now);
+        assert!(close(&next, &eager(&scene, &s)));
+        // the other forms of the measurement agree as well
+        use crate::scene::GradientForm;
+        for (form, smooth) in [
+            (GradientForm::Standard, true),
+            (GradientForm::Corrected, false),
+        ] {
+            s.spec.velocity_gradient = form;
+            s.spec.smooth_strain_rate = smooth;
+            scene.solver = s.spec.clone();
+            s.shear_on_demand = OnceLock::new();
+            let other = by_id(&s, s.shear_rates());
+            assert_ne!(other, next);
+            assert!(
+                close(&other, &eager(&scene, &s)),
+                "{form:?}, smoothed {smooth}"
+            );
+        }
+        // concrete: the rates its last step measured, as before
+        let c = stepped("lflow", 0.02, 5);
+        assert!(c.shear_rates_stepped);
+        assert!(std::ptr::eq(
+            c.shear_rates(),
+            &c.p.shear_rate[c.p.fluid_start()..]
+        ));
     }
 
     /// Every row of the neighbour list (dummy, wall and fluid particles) is in

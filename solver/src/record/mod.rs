@@ -205,7 +205,8 @@ impl FrameEncoder {
         sim: &Simulation,
         time_ns: u64,
     ) -> Result<EncodedFrame, RecordError> {
-        sim.fill_fluid_particles(&mut self.buf);
+        // the cloud carries no shear rate: none is measured for it
+        sim.fill_fluid_particles_without_shear_rates(&mut self.buf);
         let stamp = Time::from_nanos(time_ns);
         let cloud = PointCloud2::from_particles(&self.buf, &self.frame_id, stamp);
         let flow = Float64 {
