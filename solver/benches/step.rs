@@ -11,7 +11,11 @@
 //! Every iteration measures the same step: the state is saved once
 //! (`Simulation::snapshot`) and restored before each timed `Simulation::step`
 //! (`Simulation` is not `Clone`). The restore, which also rebuilds the neighbour
-//! lists and shear rates, runs outside the timed region. The throughput is
+//! lists and shear rates, runs outside the timed region. The timed step builds
+//! its own neighbour list, as every step did before lists were kept over steps
+//! (`Solver::prepare_neighbors`; `Simulation::rebuild_neighbors_next_step`), so
+//! the figure is the cost of a step that cannot keep its list; a slow flow that
+//! keeps it costs less per step (`concrete-mps bench` runs consecutive steps). The throughput is
 //! particles (fluid + wall + dummy) per step, so criterion's "elem/s" is the
 //! particle-steps per second of `concrete-mps bench`.
 //!
@@ -63,6 +67,8 @@ impl Case {
             self.sim
                 .restore(&self.snap)
                 .expect("restore the saved state");
+            // the timed step builds its neighbour list (module doc)
+            self.sim.rebuild_neighbors_next_step();
             let t0 = Instant::now();
             self.sim.step().expect("step");
             let wall = t0.elapsed();
@@ -77,6 +83,7 @@ impl Case {
         self.sim
             .restore(&self.snap)
             .expect("restore the saved state");
+        self.sim.rebuild_neighbors_next_step();
         let t = self.sim.time();
         self.sim.step().expect("step");
         let o = self.sim.observables();

@@ -363,6 +363,13 @@ impl Simulation {
         dispatch!(self, s => s.memory_breakdown())
     }
 
+    /// Make the next step build a fresh neighbour list instead of keeping the
+    /// last one (`Solver::prepare_neighbors`); for benchmarks that time a step
+    /// which cannot keep it. Results differ only in the order of sums.
+    pub fn rebuild_neighbors_next_step(&self) {
+        dispatch!(self, s => s.rebuild_neighbors_next_step())
+    }
+
     /// How many times the neighbour list has been built so far; the other
     /// steps kept the last list (`Solver::prepare_neighbors`).
     pub fn neighbor_builds(&self) -> u64 {

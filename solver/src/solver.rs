@@ -294,6 +294,14 @@ impl<const D: usize> Solver<D> {
         out
     }
 
+    /// Make the next step build a fresh neighbour list instead of keeping the
+    /// last one (benchmarks time a step that cannot keep it); the results
+    /// differ only in the order of sums.
+    pub fn rebuild_neighbors_next_step(&self) {
+        self.nbr_rebuild
+            .store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+
     /// How many times the neighbour list has been built (at construction, at
     /// a restore, and at the steps that could not keep the last one).
     pub fn neighbor_builds(&self) -> u64 {
@@ -1091,8 +1099,7 @@ impl<const D: usize> Solver<D> {
 
     pub fn state_bytes(&self) -> Vec<u8> {
         // the restored run builds a fresh list at its next step: so does this one
-        self.nbr_rebuild
-            .store(true, std::sync::atomic::Ordering::Relaxed);
+        self.rebuild_neighbors_next_step();
         let st = StateRef {
             particles: &self.p,
             time: self.time,
