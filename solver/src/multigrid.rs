@@ -36,9 +36,9 @@ const MIN_REDUCTION: f64 = 0.75;
 const NONE: u32 = u32::MAX;
 /// Scale of the coarse-grid correction. A piecewise-constant prolongation
 /// represents a smooth error by a staircase whose energy is too high, so the
-/// Galerkin correction falls short by about half; scaling it up ("over-
-/// correction", Braess 1995, Numer. Math. 4 for plain aggregation; Blaheta
-/// 1986) restores the reduction. The symmetric V-cycle stays positive definite
+/// Galerkin correction falls short of the error; scaling it up (the
+/// over-correction of plain aggregation: Braess 1995, Computing 55) restores
+/// the reduction. The symmetric V-cycle stays positive definite
 /// for factors in (0, 2): the coarse step is `I - alpha Q` with Q an
 /// A-orthogonal projector, whose eigenvalues 1 and 1 - alpha stay within
 /// [-1, 1]. Measured, PPE iterations per step of the dam break (the first 10
