@@ -569,11 +569,10 @@ impl<const D: usize> Solver<D> {
     /// velocities. Without (Newtonian): the steps do not measure them, so they
     /// are measured here, on the first call after a step, at the current
     /// positions and velocities (those of the particles a reader gets with
-    /// them), with the bits of [`Solver::measure_shear_rates`] on a freshly
-    /// sorted neighbour list, as after a restore. A particle that has left
-    /// the domain (the next step drops it) has no neighbours and reads 0.
-    /// Kept until the state changes. Costs about a neighbour search (a
-    /// quarter of a step of the 1e4-particle dam break).
+    /// them), equal to what [`Solver::measure_shear_rates`] gives there up to
+    /// the order of the sums. A particle with no neighbours within re_n (one
+    /// that has left the domain, which the next step drops) reads 0. Kept
+    /// until the state changes. Costs one pass over the neighbour list.
     pub fn shear_rates(&self) -> &[f64] {
         if self.shear_rates_stepped {
             &self.p.shear_rate[self.p.fluid_start()..]
