@@ -370,12 +370,6 @@ impl Simulation {
         dispatch!(self, s => s.rebuild_neighbors_next_step())
     }
 
-    /// How many times the neighbour list has been built so far; the other
-    /// steps kept the last list (`Solver::prepare_neighbors`).
-    pub fn neighbor_builds(&self) -> u64 {
-        dispatch!(self, s => s.neighbor_builds())
-    }
-
     /// Number of wall + dummy particles.
     pub fn wall_particle_count(&self) -> usize {
         dispatch!(self, s => s.particles().fluid_start())

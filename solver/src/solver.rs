@@ -11,7 +11,7 @@ use crate::error::SimError;
 use crate::inlet::Inlet;
 use crate::kernel::Kernel;
 use crate::linalg::{MultiSystem, System};
-use crate::neighbors::{build_list_into, sort_by_cell, Grid, GroupCells, NeighborList};
+use crate::neighbors::{build_list, build_list_into, sort_by_cell, Grid, GroupCells, NeighborList};
 use crate::observe::{Clusters, Observables, Observer};
 use crate::par;
 use crate::particles::{Particles, NO_GATE};
@@ -84,16 +84,18 @@ pub struct Solver<const D: usize> {
     walls_sorted: bool,
     nbr: NeighborList,
     /// Reuse of `nbr` over steps (a Verlet list; issue 7): the skin the list
-    /// was built with (its cutoff less the larger effective radius), the fluid
-    /// count then, and an upper bound of how far any fluid particle has moved
-    /// since (the sum of each step's largest displacement).
+    /// was built with (its cutoff less the larger effective radius) and an
+    /// upper bound of how far any fluid particle has moved since (the sum of
+    /// each step's largest displacement).
     nbr_skin: f64,
-    nbr_fluid: usize,
     nbr_drift: f64,
     /// Neighbour-list builds so far (the other steps kept the list).
     nbr_builds: u64,
-    /// Set by [`Solver::state_bytes`]: the next step builds a fresh list, as a
-    /// run restored from that snapshot does, so the two stay bit-identical.
+    /// The next step builds a fresh list: set when particles were added (the
+    /// inlet) and by [`Solver::state_bytes`], so that a run restored from that
+    /// snapshot (which builds one) and the original stay bit-identical.
+    /// Removals (a gate, an escape) rebuild through `walls_sorted` and the
+    /// escape count.
     nbr_rebuild: std::sync::atomic::AtomicBool,
     /// The pairs of `nbr` within re_n, which the re_n operators (gradients,
     /// strain rate, number density) walk: at the current positions until the
@@ -206,7 +208,6 @@ impl<const D: usize> Solver<D> {
             walls_sorted: false,
             nbr: NeighborList::default(),
             nbr_skin: 0.0,
-            nbr_fluid: 0,
             nbr_drift: f64::INFINITY,
             nbr_builds: 0,
             nbr_rebuild: std::sync::atomic::AtomicBool::new(true),
@@ -480,7 +481,6 @@ impl<const D: usize> Solver<D> {
         if !forced
             && n_out == 0
             && self.walls_sorted
-            && self.nbr_fluid == self.p.n_fluid()
             && 2.0 * self.nbr_drift + reach + 0.25 * l0 <= self.nbr_skin
         {
             self.nbr.filter_within(
@@ -492,14 +492,7 @@ impl<const D: usize> Solver<D> {
             return;
         }
         if !self.walls_sorted {
-            let nd = self.p.n_dummy;
-            let fs = self.p.fluid_start();
-            let (perm_d, dummy) = sort_by_cell(&self.grid, &self.p.pos[..nd], 0);
-            let (perm_w, wall) = sort_by_cell(&self.grid, &self.p.pos[nd..fs], nd);
-            permute_range(&mut self.p, 0, &perm_d);
-            permute_range(&mut self.p, nd, &perm_w);
-            self.cells.dummy = dummy;
-            self.cells.wall = wall;
+            sort_walls(&self.grid, &mut self.p, &mut self.cells);
             self.walls_sorted = true;
         }
         let fs = self.p.fluid_start();
@@ -510,7 +503,6 @@ impl<const D: usize> Solver<D> {
         let re = self.kernel.re_n.max(self.kernel.re_l);
         let cutoff = (re + skin).min(self.grid.cell);
         self.nbr_skin = cutoff - re;
-        self.nbr_fluid = self.p.n_fluid();
         self.nbr_drift = 0.0;
         self.nbr_builds += 1;
         build_list_into(
@@ -588,58 +580,54 @@ impl<const D: usize> Solver<D> {
     /// step's motion, `prepare_neighbors`), and the operators skip the pairs
     /// beyond re_n by their zero weight, so they walk it directly instead of
     /// its re_n filter (built at the predicted positions).
+    ///
+    /// When the list does not cover the particles (the inlet added some at
+    /// the end of the step, or a refused step removed gate walls), a sorted
+    /// copy of the particles gets a list of its own, as the next step's build
+    /// would give, and the rates go back to the solver's order.
     fn measure_shear_rates_now(&self) -> Vec<f64> {
-        let (p, k, nbr) = (&self.p, &self.kernel, &self.nbr);
-        let mut gaps = Vec::new();
-        viscosity::wall_distances(p, nbr, &mut gaps);
-        let corrected = self.spec.velocity_gradient == crate::scene::GradientForm::Corrected;
-        let mut raw = Vec::new();
-        viscosity::strain_rates(
-            k,
-            p,
-            nbr,
-            &p.vel[p.fluid_start()..],
-            &gaps,
-            corrected,
-            &mut raw,
-        );
-        let mut rates = Vec::new();
-        if self.spec.smooth_strain_rate {
-            viscosity::smooth(k, p, nbr, &raw, &mut rates);
-        } else {
-            rates.extend(raw.iter().map(viscosity::equivalent_rate));
+        let (mut gaps, mut raw, mut rates) = (Vec::new(), Vec::new(), Vec::new());
+        let (k, spec, grid) = (&self.kernel, &self.spec, &self.grid);
+        let rows = self.p.len() - self.p.n_dummy;
+        if self.walls_sorted && self.nbr.rows() == rows {
+            let (p, nbr) = (&self.p, &self.nbr);
+            measure_rates(k, spec, p, nbr, nbr, &mut gaps, &mut raw, &mut rates);
+            return rates;
         }
-        sleep::keep_frozen(p, &mut rates);
-        rates
+        let mut q = self.p.clone();
+        let mut cells = self.cells.clone();
+        if !self.walls_sorted {
+            sort_walls(grid, &mut q, &mut cells);
+        }
+        let fs = q.fluid_start();
+        let (perm, fluid) = sort_by_cell(grid, &q.pos[fs..], fs);
+        q.permute_fluid(&perm);
+        cells.fluid = fluid;
+        // the cutoff of a build at rest (`prepare_neighbors(0.0, None)`)
+        let cutoff = (k.re_n.max(k.re_l) + 0.5 * k.l0).min(grid.cell);
+        let list = build_list(grid, &cells, &q, &q.pos, cutoff);
+        measure_rates(k, spec, &q, &list, &list, &mut gaps, &mut raw, &mut rates);
+        let mut out = vec![0.0; rates.len()];
+        for (sorted, &orig) in perm.iter().enumerate() {
+            out[orig as usize] = rates[sorted];
+        }
+        out
     }
 
     /// Shear rates of the current velocities (smoothed when asked), stored per particle.
     fn measure_shear_rates(&mut self) {
-        let fs = self.p.fluid_start();
-        viscosity::wall_distances(&self.p, &self.nbr, &mut self.wall_gap);
-        viscosity::strain_rates(
-            &self.kernel,
-            &self.p,
-            &self.nbr_n,
-            &self.p.vel[fs..],
-            &self.wall_gap,
-            self.spec.velocity_gradient == crate::scene::GradientForm::Corrected,
-            &mut self.strain_raw,
-        );
         let mut rates = std::mem::take(&mut self.gdot_smooth);
-        if self.spec.smooth_strain_rate {
-            viscosity::smooth(
-                &self.kernel,
-                &self.p,
-                &self.nbr_n,
-                &self.strain_raw,
-                &mut rates,
-            );
-        } else {
-            rates.clear();
-            rates.extend(self.strain_raw.iter().map(viscosity::equivalent_rate));
-        }
-        sleep::keep_frozen(&self.p, &mut rates);
+        measure_rates(
+            &self.kernel,
+            &self.spec,
+            &self.p,
+            &self.nbr,
+            &self.nbr_n,
+            &mut self.wall_gap,
+            &mut self.strain_raw,
+            &mut rates,
+        );
+        let fs = self.p.fluid_start();
         self.p.shear_rate[fs..].copy_from_slice(&rates);
         self.gdot_smooth = rates;
     }
@@ -946,6 +934,9 @@ impl<const D: usize> Solver<D> {
             Some(inlet) => inlet.advance(t, dt, l0, occupied),
             None => Vec::new(),
         };
+        if !new.is_empty() {
+            self.rebuild_neighbors_next_step();
+        }
         for (x, v) in new {
             self.p.push_fluid(x, v);
         }
@@ -1163,6 +1154,49 @@ struct StateRef<'a, const D: usize> {
     obs: &'a Observables,
 }
 
+/// Shear rates `gdot` of the current velocities (Shepard-smoothed when the
+/// scene asks) into `rates`, fluid-indexed, with the wall distances into
+/// `gaps` and the strain-rate tensors into `raw`. `nbr` supplies the walls near
+/// each fluid particle; `nbr_n` must hold every pair within re_n at the current
+/// positions: the step's re_n filter, or `nbr` itself (its pairs beyond re_n
+/// weigh 0, so the terms and their order are the same).
+#[allow(clippy::too_many_arguments)]
+fn measure_rates<const D: usize>(
+    k: &Kernel,
+    spec: &SolverSpec,
+    p: &Particles<D>,
+    nbr: &NeighborList,
+    nbr_n: &NeighborList,
+    gaps: &mut Vec<f64>,
+    raw: &mut Vec<SMatrix<f64, D, D>>,
+    rates: &mut Vec<f64>,
+) {
+    viscosity::wall_distances(p, nbr, gaps);
+    let corrected = spec.velocity_gradient == crate::scene::GradientForm::Corrected;
+    let vel = &p.vel[p.fluid_start()..];
+    viscosity::strain_rates(k, p, nbr_n, vel, gaps, corrected, raw);
+    if spec.smooth_strain_rate {
+        viscosity::smooth(k, p, nbr_n, raw, rates);
+    } else {
+        rates.clear();
+        rates.extend(raw.iter().map(viscosity::equivalent_rate));
+    }
+    sleep::keep_frozen(p, rates);
+}
+
+/// Sort the dummy and the wall particles by cell (each group in its own index
+/// range) and record their cell ranges in `cells`.
+fn sort_walls<const D: usize>(grid: &Grid<D>, p: &mut Particles<D>, cells: &mut GroupCells) {
+    let nd = p.n_dummy;
+    let fs = p.fluid_start();
+    let (perm_d, dummy) = sort_by_cell(grid, &p.pos[..nd], 0);
+    let (perm_w, wall) = sort_by_cell(grid, &p.pos[nd..fs], nd);
+    permute_range(p, 0, &perm_d);
+    permute_range(p, nd, &perm_w);
+    cells.dummy = dummy;
+    cells.wall = wall;
+}
+
 fn permute_range<const D: usize>(p: &mut Particles<D>, base: usize, perm: &[u32]) {
     let n = perm.len();
     let old_pos: Vec<_> = p.pos[base..base + n].to_vec();
@@ -1339,6 +1373,58 @@ mod tests {
             c.shear_rates(),
             &c.p.shear_rate[c.p.fluid_start()..]
         ));
+    }
+
+    /// Water poured by an inlet: the step that adds particles leaves a list
+    /// without rows for them, and the on-demand rates must still cover every
+    /// particle (they did not: an index past the list), equal to an eager
+    /// measurement on a restored copy.
+    #[test]
+    fn water_shear_rates_on_demand_cover_particles_the_inlet_added() {
+        let mut scene = Scene::builtin("channel-pour").unwrap();
+        scene.material.model = crate::RheologyModel::Newtonian;
+        scene.material.yield_stress = 0.0;
+        scene.material.plastic_viscosity = 1e-3;
+        scene.particle_spacing = 0.02;
+        let mut s = Solver::<2>::new(&scene).unwrap();
+        let mut added = 0;
+        for _ in 0..200 {
+            let before = s.p.n_fluid();
+            s.step(1.0).unwrap();
+            if s.p.n_fluid() > before {
+                added += 1;
+                let rates = s.shear_rates().to_vec();
+                assert_eq!(rates.len(), s.p.n_fluid());
+                let mut e = Solver::<2>::new(&scene).unwrap();
+                e.restore_state_bytes(&s.state_bytes()).unwrap();
+                e.measure_shear_rates();
+                let by_id = |q: &Solver<2>, r: &[f64]| {
+                    let fs = q.p.fluid_start();
+                    let mut v: Vec<(u32, f64)> =
+                        (0..r.len()).map(|f| (q.p.id[fs + f], r[f])).collect();
+                    v.sort_by_key(|x| x.0);
+                    v
+                };
+                let (a, b) = (
+                    by_id(&s, &rates),
+                    by_id(&e, &e.p.shear_rate[e.p.fluid_start()..]),
+                );
+                for (x, y) in a.iter().zip(&b) {
+                    assert_eq!(x.0, y.0);
+                    assert!(
+                        (x.1 - y.1).abs() <= 1e-9 * x.1.abs().max(y.1.abs()) + 1e-12,
+                        "particle {}: {} on demand, {} eager",
+                        x.0,
+                        x.1,
+                        y.1
+                    );
+                }
+                if added == 3 {
+                    return;
+                }
+            }
+        }
+        panic!("the inlet added particles in {added} of 200 steps");
     }
 
     /// Every row of the neighbour list (dummy, wall and fluid particles) is in
