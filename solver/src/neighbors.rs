@@ -215,11 +215,11 @@ impl NeighborList {
                 let row = self.offsets[lo + k] as usize - e0;
                 let mut kept = 0;
                 for (m, &j) in self.of(i).iter().enumerate() {
-                    if (pos[j as usize] - xi).norm_squared() < lim {
-                        let b = row + m;
-                        bits[b / 64] |= 1 << (b % 64);
-                        kept += 1;
-                    }
+                    // branch-free: the test is true for about a third, unpredictably
+                    let keep = u64::from((pos[j as usize] - xi).norm_squared() < lim);
+                    let b = row + m;
+                    bits[b / 64] |= keep << (b % 64);
+                    kept += keep as u32;
                 }
                 *c = kept;
             }
@@ -252,12 +252,18 @@ impl NeighborList {
             let lo = ch * par::CHUNK;
             let hi = (lo + par::CHUNK).min(rows);
             let e0 = self.offsets[lo] as usize;
-            let bits = &scratch[ch];
-            let mut w = 0;
-            for (b, &j) in self.index[e0..self.offsets[hi] as usize].iter().enumerate() {
-                if bits[b / 64] >> (b % 64) & 1 != 0 {
-                    dst[w] = j;
-                    w += 1;
+            let src = &self.index[e0..self.offsets[hi] as usize];
+            // walk the set bits of each word (no branch per entry: about a
+            // third are kept, in no predictable pattern)
+            let mut kept = dst.iter_mut();
+            for (word, &mask) in scratch[ch].iter().enumerate() {
+                let mut m = mask;
+                while m != 0 {
+                    let b = word * 64 + m.trailing_zeros() as usize;
+                    if let Some(d) = kept.next() {
+                        *d = src[b];
+                    }
+                    m &= m - 1;
                 }
             }
         };
