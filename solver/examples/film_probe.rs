@@ -2,7 +2,8 @@
 //! spacing `l0` (argument, default 5 mm), printed per row of the middle third:
 //! the spread of the particles' shear rates against the analytic rate, and the
 //! plug depth from the mean profile. `NOSMOOTH=1` turns off the Shepard
-//! smoothing of the strain rate.
+//! smoothing of the strain rate, `PBETA=0.2` sets beta (default the seed's
+//! 0.02), `PSHIFT=0` the particle shifting coefficient.
 use concrete_mps::validate::poiseuille as pz;
 use concrete_mps::Simulation;
 fn main() {
@@ -12,9 +13,13 @@ fn main() {
         .unwrap_or(0.005);
     let g = pz::body_force();
     let tau = pz::PLUG_FRACTION * g * pz::HALF_WIDTH;
-    let mut sc = pz::scene(l0, tau, 0.02).unwrap();
+    let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
+    let mut sc = pz::scene(l0, tau, env("PBETA").unwrap_or(0.02)).unwrap();
     if std::env::var_os("NOSMOOTH").is_some() {
         sc.solver.smooth_strain_rate = false;
+    }
+    if let Some(c) = env("PSHIFT") {
+        sc.solver.particle_shifting = c;
     }
     let mut sim = Simulation::from_scene(&sc).unwrap();
     while sim.time() < pz::END_TIME {

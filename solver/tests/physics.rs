@@ -258,3 +258,26 @@ fn lflow_sweep_is_monotone_in_yield_stress() {
         }
     }
 }
+
+/// The inclined Bingham film (`validate bingham-poiseuille`) keeps its plug
+/// where the spacing resolves the jump of the shear rate at the yield surface:
+/// at 10 mm and beta 0.35, `l0 / (beta y0)` is 1.9 (the module doc of
+/// `validate::poiseuille`). Measured 14.5 mm against the ideal 15 mm (the
+/// bi-viscous plug is `(1 + beta) y0` = 20.3 mm); at the seed's beta 0.02 the
+/// same film keeps 0.8 mm of it, and a plug with the plastic viscosity only
+/// (no stiff plug) would keep none.
+#[test]
+fn film_keeps_its_plug_where_the_spacing_resolves_the_yield_surface() {
+    use concrete_mps::validate::poiseuille;
+    let (l0, beta) = (0.01, 0.35);
+    let row = poiseuille::flowing(l0, beta).expect("film");
+    let y0 = row.get("plug_thickness_theory_m").expect("theory");
+    let plug = row.get("plug_thickness_m").expect("plug");
+    assert!(
+        plug > y0 - l0 && plug < (1.0 + beta) * y0 + l0,
+        "plug {plug} m, ideal {y0} m, bi-viscous {} m",
+        (1.0 + beta) * y0
+    );
+    let ratio = row.get("plug_resolution_ratio").expect("ratio");
+    assert!((ratio - l0 / (beta * y0)).abs() < 1e-12, "ratio {ratio}");
+}

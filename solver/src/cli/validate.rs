@@ -241,15 +241,27 @@ pub fn work_precision(path: &Path, rows: &[Row], quick: bool) -> Result<(), Stri
         .draw()
         .map_err(|e| err(&e))?;
     for (k, (label, pts)) in series.iter().enumerate() {
+        // colours repeat after COLORS.len() series: the marker tells them apart
         let c = COLORS[k % COLORS.len()];
-        chart
+        let triangles = (k / COLORS.len()) % 2 == 1;
+        let ann = chart
             .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
             .map_err(|e| err(&e))?
-            .label(label.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-        chart
-            .draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))
-            .map_err(|e| err(&e))?;
+            .label(label.clone());
+        let line = move |(x, y): (i32, i32)| {
+            EmptyElement::at((x, y)) + PathElement::new(vec![(0, 0), (20, 0)], c.stroke_width(2))
+        };
+        if triangles {
+            ann.legend(move |p| line(p) + TriangleMarker::new((10, 0), 5, c.filled()));
+            chart
+                .draw_series(pts.iter().map(|p| TriangleMarker::new(*p, 6, c.filled())))
+                .map_err(|e| err(&e))?;
+        } else {
+            ann.legend(move |p| line(p) + Circle::new((10, 0), 4, c.filled()));
+            chart
+                .draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))
+                .map_err(|e| err(&e))?;
+        }
     }
     chart
         .configure_series_labels()

@@ -24,15 +24,54 @@
 //! in spacings; the thickness of the rows whose particles are mostly unyielded
 //! (the seed's per-particle flag) is reported beside it. Both find the plug
 //! eroded from below (at l0 = 5 mm: 4.7 mm from the profile, 0 from the flags,
-//! against 15 mm). It is not noise: per row the particles' shear rates lie
-//! within 10 % of their median (`examples/film_probe.rs`), and the plug's lower
-//! rows really shear at 4-8 times `pi_c`. Measured at 5 mm, what changes it:
-//! the pair viscosity (the arithmetic instead of the harmonic mean doubled the
-//! plug to 9.5 mm; not kept: the issue and the seed ask for the harmonic one,
-//! and it stiffened the yielded rows); what does not: the radius of the
-//! velocity gradient (1.2 to 2.1 l0: 3.9-6.1 mm), the Shepard smoothing (6.0 mm
-//! without), the trace of the strain rate (deviatoric: unchanged). The
-//! mechanism is not pinned down.
+//! against 15 mm). At 5 mm the lower plug rows' shear rates lie within 10 %
+//! of their median (`examples/film_probe.rs`): they really shear, at 4-8 times
+//! `pi_c`; the top rows scatter more (shifting, below).
+//!
+//! The mechanism (`examples/film_probe.rs`, `PBETA`, `PSHIFT`): the yield test
+//! cannot see a jump in the shear rate that is finer than its stencil. One
+//! spacing below the yield surface the exact shear rate is already
+//! `pi_c + G l0 / eta`; the particle gradient at the last plug row spans that
+//! row and averages a part of it in, so that row tests yielded, softens to
+//! `eta + tau_y / gdot` and really shears, and the row above it follows. What
+//! sets the erosion is `lambda = G l0 / (eta pi_c) = l0 / (beta y0)`, the shear
+//! rate gained over one spacing in units of the threshold: at 5 mm
+//! (plug from the profile, particle shifting off / on)
+//!
+//! | beta | lambda | plug (theory 15 mm) |
+//! |---|---:|---|
+//! | 0.02 | 16.7 | 4.7 / 1.6 mm |
+//! | 0.1 | 3.3 | 11.4 / 8.2 mm |
+//! | 0.2 | 1.7 | 15.3 / 14.3 mm |
+//!
+//! and at 10 mm, shifting on, 8.2 mm at beta 0.2 (lambda 3.3), 14.5 mm at 0.35
+//! (lambda 1.9). So the plug stays within a spacing of its place when
+//! `lambda <~ 2`, i.e. `l0 <~ 2 beta y0`: 0.6 mm for this plug at the seed's
+//! beta. The full run adds rows at beta `BETA_RESOLVED` and without shifting
+//! to show both effects; the threshold binds on the seed's beta with the
+//! default shifting.
+//!
+//! Particle shifting is the second cause, and at fine spacings the larger: it
+//! moves a plug by `C |u| dt` per step although the plug does not deform
+//! (the scale is not Galilean invariant), and the per-particle shear rates in
+//! the plug scatter (p10-p90 0.27-2.6 1/s at 2.5 mm, beta 0.2, against
+//! 0.14-0.29 without). At 2.5 mm and beta 0.2 the plug is 2.3 mm with it and
+//! 15.9 mm without; the profile error 4.9 / 2.0 %. Tried and not kept:
+//! - a shift scale from the neighbours' relative speed (`max |u_j - u_i| dt`,
+//!   zero in a rigid plug): at 2.5 mm plug 0.5 -> 8.0 mm, but the profile
+//!   error 3.5 -> 4.8 %, the dam break 14.3 -> 17.5 %, the hydrostatic peak
+//!   0.29 -> 0.33 m/s;
+//! - carrying the velocity along the shift by its gradient (`u += grad u dr`,
+//!   the Taylor correction of ISPH shifting, Xu et al. 2009, Lind et al.
+//!   2012): at 5 mm the plug fell to 0.8 mm (beta
+//!   0.02, from 1.6) and 9.8 mm (beta 0.2, from 14.3).
+//!
+//! Also tried at 5 mm, with the seed's beta and shifting: the pair viscosity
+//! (the arithmetic instead of the harmonic mean doubled the plug to 9.5 mm;
+//! not kept: the issue and the seed ask for the harmonic one, and it stiffened
+//! the yielded rows), the radius of the velocity gradient (1.2 to 2.1 l0:
+//! 3.9-6.1 mm), the Shepard smoothing (6.0 mm without), the trace of the
+//! strain rate (deviatoric: unchanged).
 //!
 //! Below the yield threshold (`G H <= tau_y`) an ideal Bingham layer stays at
 //! rest; the bi-viscous one creeps at most at `G H^2 / (2 eta_0)` (plug
@@ -66,6 +105,9 @@ pub const QUICK: &[f64] = &[0.01];
 /// Issue threshold on the profile (finest spacing) and on the plug half-width.
 pub const THRESHOLD: f64 = 0.03;
 pub const PLUG_THRESHOLD_L0: f64 = 1.0;
+/// beta of the full run's extra rows: large enough that the finer spacings
+/// resolve the plug (`l0 / (beta y0)` = 3.3 / 1.7 / 0.8 at 10 / 5 / 2.5 mm).
+pub const BETA_RESOLVED: f64 = 0.2;
 /// Quick bound at l0 = 10 mm (a regression bound: measured 8.2 % with the
 /// gravity-after split, 3.4 % with the incremental one, 4.8 % with particle
 /// shifting at its default C = 0.3).
@@ -209,21 +251,48 @@ pub fn run(quick: bool, emit: &mut dyn FnMut(Row)) -> Result<(), String> {
         }
         emit(row);
     }
+    if !quick {
+        // what the plug and the profile cost: beta (the plug's resolution) and
+        // particle shifting (its noise), each alone and both
+        for (beta, shifting) in [
+            (BETA_RESOLVED, None),
+            (0.02, Some(0.0)),
+            (BETA_RESOLVED, Some(0.0)),
+        ] {
+            for &l0 in list {
+                let mut row = flowing_with(l0, beta, PLUG_FRACTION, shifting)?;
+                row.threshold = Some(THRESHOLD);
+                row.note = "study: the threshold binds on the seed's beta with shifting".into();
+                emit(row);
+            }
+        }
+    }
     emit(resting(list[0], 0.02)?);
     Ok(())
 }
 
 /// The flowing case (plug thickness 0.3 H) at spacing `l0`.
 pub fn flowing(l0: f64, beta: f64) -> Result<Row, String> {
-    flowing_with(l0, beta, PLUG_FRACTION)
+    flowing_with(l0, beta, PLUG_FRACTION, None)
 }
 
-/// A flowing case with plug thickness `plug_fraction` H (0 = Newtonian).
-pub fn flowing_with(l0: f64, beta: f64, plug_fraction: f64) -> Result<Row, String> {
+/// A flowing case with plug thickness `plug_fraction` H (0 = Newtonian);
+/// `shifting` replaces the scene's particle shifting coefficient.
+pub fn flowing_with(
+    l0: f64,
+    beta: f64,
+    plug_fraction: f64,
+    shifting: Option<f64>,
+) -> Result<Row, String> {
     let g = body_force();
     let tau = plug_fraction * g * HALF_WIDTH;
     let mut plug_before = None;
-    let (mut row, sim) = run_film(l0, tau, beta, "bingham", |sim| {
+    let model = if shifting == Some(0.0) {
+        "bingham, no shifting"
+    } else {
+        "bingham"
+    };
+    let (mut row, sim) = run_film(l0, tau, beta, shifting, model, |sim| {
         if plug_before.is_none() && sim.time() >= END_TIME - 0.1 {
             plug_before = Some(centre_speed(&middle_profile(sim, l0)));
         }
@@ -254,6 +323,7 @@ pub fn flowing_with(l0: f64, beta: f64, plug_fraction: f64) -> Result<Row, Strin
     row.put("plug_thickness_theory_m", y0);
     row.put("plug_thickness_error_l0", (plug_sim - y0).abs() / l0);
     row.put("plug_thickness_unyielded_flags_m", plug_flags);
+    row.put("plug_resolution_ratio", l0 / (beta * y0));
     row.put("plug_speed_m_s", u_plug);
     row.put(
         "plug_speed_theory_m_s",
@@ -293,10 +363,14 @@ fn run_film(
     l0: f64,
     tau: f64,
     beta: f64,
+    shifting: Option<f64>,
     model: &str,
     mut each_step: impl FnMut(&Simulation),
 ) -> Result<(Row, Simulation), String> {
-    let sc = scene(l0, tau, beta)?;
+    let mut sc = scene(l0, tau, beta)?;
+    if let Some(c) = shifting {
+        sc.solver.particle_shifting = c;
+    }
     let mut row = Row::new("bingham-poiseuille", &sc);
     row.model = Some(model.into());
     row.beta = Some(beta);
@@ -322,7 +396,7 @@ pub fn resting(l0: f64, beta: f64) -> Result<Row, String> {
     let g = body_force();
     let tau = REST_YIELD_RATIO * g * HALF_WIDTH;
     let mut peak: f64 = 0.0;
-    let (mut row, _) = run_film(l0, tau, beta, "bingham below yield", |sim| {
+    let (mut row, _) = run_film(l0, tau, beta, None, "bingham below yield", |sim| {
         if sim.time() >= 0.2 {
             let p = middle_profile(sim, l0);
             peak = peak.max(

@@ -90,6 +90,9 @@ fn extras(r: &Row) -> String {
             if let (Some(y), Some(t)) = (f("plug_thickness_m"), f("plug_thickness_theory_m")) {
                 out.push(format!("plug {:.1} / {:.1} mm", 1000.0 * y, 1000.0 * t));
             }
+            if let Some(r) = f("plug_resolution_ratio") {
+                out.push(format!("l0 / (beta y0) {r:.1}"));
+            }
             if let (Some(v), Some(c)) = (f("peak_speed_m_s"), f("creep_bound_m_s")) {
                 out.push(format!(
                     "at rest: peak {:.1} mm/s, bi-viscous creep bound {:.1} mm/s",
