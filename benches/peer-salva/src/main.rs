@@ -5,7 +5,11 @@
 //! and the mean relative error of the front Z = z/a against Martin & Moyce at
 //! T = t sqrt(2 g / a) in [1, 2.5].
 //!
-//! Usage: peer-salva [--sizes 800,10000] [--threads 1] [--json FILE]
+//! Usage: peer-salva [--sizes 800,10000] [--threads 1] [--salva-viscosity 0.5]
+//! [--courant C] [--json FILE]
+//!
+//! `--salva-viscosity`: alpha of salva's `ArtificialViscosity` (0.5 as in its own
+//! examples); `--courant`: our Courant number (the scene's 0.2 by default).
 //! Build: cd benches/peer-salva && cargo run --release -- --sizes 800,10000
 
 use std::time::Instant;
@@ -35,6 +39,10 @@ const MM: [(f64, f64); 8] = [
     (2.32, 2.78),
     (2.50, 3.00),
 ];
+
+/// The table's points before T = 1 (outside the error's range): where the
+/// experiment's gate opening slows its front (physics.md 5).
+const MM_EARLY: [(f64, f64); 2] = [(0.41, 1.11), (0.84, 1.23)];
 
 fn t_scale() -> f64 {
     (2.0 * G / A).sqrt()
@@ -79,11 +87,16 @@ struct Outcome {
     steps: u64,
     substeps: u64,
     series: Vec<(f64, f64)>,
+    /// Our front measured by salva's front rule (`salva_front`).
+    peer_measure: Option<Vec<(f64, f64)>>,
 }
 
-fn run_ours(spacing: f64) -> Result<Outcome, String> {
+fn run_ours(spacing: f64, courant: Option<f64>) -> Result<Outcome, String> {
     let mut scene = Scene::builtin("dam-break").ok_or("no dam-break scene")?;
     scene.particle_spacing = spacing;
+    if let Some(c) = courant {
+        scene.time.courant = c;
+    }
     scene.time.end_time = END;
     scene.validate().map_err(|e| e.to_string())?;
     let mut sim = Simulation::from_scene(&scene).map_err(|e| e.to_string())?;
@@ -91,6 +104,8 @@ fn run_ours(spacing: f64) -> Result<Outcome, String> {
     let mut series = vec![(0.0, sim.observables().flow_distance_m / A)];
     let mut wall = 0.0;
     let mut steps = 0;
+    // our particles measured by the front rule used for salva (outside the timing)
+    let mut peer_measure = vec![(0.0, 1.0)];
     while sim.time() < END - 1e-12 {
         let t0 = Instant::now();
         sim.step().map_err(|e| e.to_string())?;
@@ -98,6 +113,15 @@ fn run_ours(spacing: f64) -> Result<Outcome, String> {
         steps += 1;
         let o = sim.observables();
         series.push((o.time_s * ts, o.flow_distance_m / A));
+        let pos: Vec<Vector2<f32>> = sim
+            .fluid_particles()
+            .iter()
+            .map(|p| Vector2::new(p.position[0] as f32, p.position[1] as f32))
+            .collect();
+        // the flow distance never falls; neither does this
+        let last = peer_measure.last().map_or(1.0, |s| s.1);
+        let z = salva_front(&pos, spacing) / A;
+        peer_measure.push((o.time_s * ts, z.max(last)));
     }
     Ok(Outcome {
         fluid: sim.observables().particle_count,
@@ -107,6 +131,7 @@ fn run_ours(spacing: f64) -> Result<Outcome, String> {
         steps,
         substeps: steps,
         series,
+        peer_measure: Some(peer_measure),
     })
 }
 
@@ -133,11 +158,11 @@ fn salva_front(pos: &[Vector2<f32>], l: f64) -> f64 {
     0.0
 }
 
-fn run_salva(spacing: f64) -> Outcome {
+fn run_salva(spacing: f64, viscosity: f32) -> Outcome {
     let l = spacing as f32;
     let r = l / 2.0;
     // salva's own examples: DFSPH, smoothing factor 2 (kernel radius 4 r = 2 l),
-    // artificial viscosity 0.5 on the fluid.
+    // artificial viscosity (0.5 in its examples) on the fluid.
     let mut world = LiquidWorld::new(
         DFSPHSolver::<CubicSplineKernel, CubicSplineKernel>::new(),
         r,
@@ -155,7 +180,7 @@ fn run_salva(spacing: f64) -> Outcome {
     let mut fluid = Fluid::new(pts, r, 1000.0, InteractionGroups::default());
     fluid
         .nonpressure_forces
-        .push(Box::new(ArtificialViscosity::new(0.5, 0.0)));
+        .push(Box::new(ArtificialViscosity::new(viscosity, 0.0)));
     let fluid = world.add_fluid(fluid);
     // three layers of boundary particles outside the tank (floor, left and right walls)
     let layers = 3;
@@ -181,7 +206,8 @@ fn run_salva(spacing: f64) -> Outcome {
     // scaled with the spacing (same Courant number; 1 ms at l = 0.002 blows up).
     let frame = (1e-3 * spacing / 0.0073).min(1e-3) as f32;
     let ts = t_scale();
-    let mut series = vec![(0.0, A / A)];
+    // Z = z / a = 1 at T = 0: the front starts at the column face
+    let mut series = vec![(0.0, 1.0)];
     let mut t = 0.0f64;
     let mut wall = 0.0;
     let mut steps = 0;
@@ -204,6 +230,7 @@ fn run_salva(spacing: f64) -> Outcome {
         steps,
         substeps,
         series,
+        peer_measure: None,
     }
 }
 
@@ -216,7 +243,14 @@ fn loadavg() -> f64 {
 
 fn describe(o: &Outcome, load: (f64, f64), steps_name: &str) -> Value {
     let (err, rows) = front_error(&o.series);
+    let peer_err = o.peer_measure.as_ref().map(|s| front_error(s).0);
+    let early: Vec<Value> = MM_EARLY
+        .iter()
+        .map(|&(t, z)| json!({"T": t, "Z_exp": z, "Z_sim": interp(&o.series, t)}))
+        .collect();
     json!({
+        "front_before_t_1": early,
+        "front_mean_relative_error_by_salva_front_rule": peer_err,
         "spacing_m": o.spacing,
         "fluid_particles": o.fluid,
         "boundary_particles": o.boundary,
@@ -243,6 +277,19 @@ fn main() -> Result<(), String> {
         .map(|s| s.split(',').filter_map(|x| x.parse().ok()).collect())
         .unwrap_or_else(|| vec![800, 10_000]);
     let threads: usize = get("--threads").and_then(|s| s.parse().ok()).unwrap_or(1);
+    let salva_viscosity: f32 = match get("--salva-viscosity") {
+        Some(s) => s
+            .parse()
+            .map_err(|_| format!("--salva-viscosity: not a number: {s}"))?,
+        None => 0.5,
+    };
+    let courant: Option<f64> = match get("--courant") {
+        Some(s) => Some(
+            s.parse()
+                .map_err(|_| format!("--courant: not a number: {s}"))?,
+        ),
+        None => None,
+    };
     let pool = rayon_pool(threads)?;
     let mut out = Vec::new();
     println!("| fluid particles | solver | boundary particles | solver steps | wall (s) | wall/step (ms) | front error | load 1 min |");
@@ -250,9 +297,9 @@ fn main() -> Result<(), String> {
     for n in sizes {
         let l = spacing_for(n);
         let la = loadavg();
-        let ours = pool.install(|| run_ours(l))?;
+        let ours = pool.install(|| run_ours(l, courant))?;
         let lb = loadavg();
-        let salva = run_salva(l);
+        let salva = run_salva(l, salva_viscosity);
         let lc = loadavg();
         let o = describe(&ours, (la, lb), "steps");
         let s = describe(&salva, (lb, lc), "frames");
@@ -280,7 +327,9 @@ fn main() -> Result<(), String> {
     let report = json!({
         "case": "Martin & Moyce dam break, a = 0.146 m, column a x 2a, tank 0.584 m, 0.3 s",
         "concrete_mps_threads": threads,
-        "salva2d": "0.11, DFSPH (default kernels), smoothing factor 2, ArtificialViscosity(0.5, 0), 3 layers of boundary particles, one step per call (its CFL sub-stepping is disabled in 0.11: TimestepManager::compute_substep returns the whole step) of 1 ms x spacing / 0.0073 m, single-threaded (no `parallel` feature), f32",
+        "salva2d_artificial_viscosity": salva_viscosity,
+        "concrete_mps_courant": courant,
+        "salva2d": "0.11, DFSPH (default kernels), smoothing factor 2, ArtificialViscosity(alpha, 0), 3 layers of boundary particles, one step per call (its CFL sub-stepping is disabled in 0.11: TimestepManager::compute_substep returns the whole step) of 1 ms x spacing / 0.0073 m, single-threaded (no `parallel` feature), f32",
         "front_salva": "max x of fluid particles with >= 3 others within 1.5 l, + l/2",
         "front_ours": "observables().flow_distance_m",
         "runs": out,
