@@ -117,10 +117,52 @@ pub fn one(l0: f64, t_end: f64) -> Result<Row, String> {
 /// the reference. Full: at the built-in spacing; quick: at 24 mm.
 pub const TIME_STEPS: &[f64] = &[2e-3, 1e-3, 5e-4];
 pub const QUICK_TIME_STEPS: &[f64] = &[2e-3, 1e-3];
+/// Members per time step: the spacing moved by -2..=2 units in its last place.
+pub const ENSEMBLE: usize = 5;
+pub const QUICK_ENSEMBLE: usize = 3;
+
+/// The `k` spacings of an ensemble around `l0`: `l0` itself first, then
+/// `l0` moved by +-1, +-2, ... units in the last place. A change of 1e-16 in
+/// the spacing moves this case's L-flow value at 6 s by 1-3 % (docs/BENCH.md,
+/// sixth session), more than the time step does, so one run per step cannot
+/// tell a time-step effect from rounding.
+pub fn ensemble_spacings(l0: f64, k: usize) -> Vec<f64> {
+    let bits = l0.to_bits();
+    (0..k as u64)
+        .map(|m| {
+            let d = m.div_ceil(2);
+            f64::from_bits(if m % 2 == 1 { bits + d } else { bits - d })
+        })
+        .collect()
+}
+
+/// Mean and sample standard deviation.
+fn mean_spread(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let s = if v.len() > 1 {
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        0.0
+    };
+    (m, s)
+}
 
 /// `lflow-timestep`: the same L-flow case at several `max_dt` (the Courant
-/// number stays 0.2), each against the smallest. The spacing study above runs
-/// at the scene's `max_dt`, so it is only as converged as this one shows.
+/// number stays 0.2), each an ensemble of runs whose spacings differ in the
+/// last place (`ensemble_spacings`); the mean L-flow value of each step is
+/// compared with the smallest step's. The spacing study above runs at the
+/// scene's `max_dt`, so it is only as converged as this one shows.
+///
+/// Each row: `l_flow_m` the ensemble mean, `l_flow_spread_m` its standard
+/// deviation, `l_flow_members_m` the members, `difference_noise` two standard
+/// errors of the difference of means (relative); `steps` and `wall_time_s`
+/// are the ensemble's totals, the particle counts and PPE iterations the
+/// nominal member's. The
+/// full run passes when the middle step's difference from the reference is no
+/// larger than the coarse step's difference from the middle one, or within
+/// the noise; the Richardson order is given only where that difference is
+/// outside the noise.
 pub fn run_timestep(quick: bool, emit: &mut dyn FnMut(Row)) -> Result<(), String> {
     let l0 = if quick {
         0.024
@@ -129,47 +171,81 @@ pub fn run_timestep(quick: bool, emit: &mut dyn FnMut(Row)) -> Result<(), String
             .ok_or("no built-in scene")?
             .particle_spacing
     };
-    let (steps, t_end) = if quick {
-        (QUICK_TIME_STEPS, QUICK_END_TIME)
+    let (steps, t_end, members) = if quick {
+        (QUICK_TIME_STEPS, QUICK_END_TIME, QUICK_ENSEMBLE)
     } else {
-        (TIME_STEPS, END_TIME)
+        (TIME_STEPS, END_TIME, ENSEMBLE)
     };
     let mut rows = Vec::new();
+    let mut stats = Vec::new();
     for &dt in steps {
-        rows.push(one_with("lflow-timestep", l0, t_end, Some(dt))?);
+        let mut row: Option<Row> = None;
+        let mut values = Vec::new();
+        for s in ensemble_spacings(l0, members) {
+            let r = one_with("lflow-timestep", s, t_end, Some(dt))?;
+            values.push(r.get("l_flow_m").unwrap_or(f64::NAN));
+            match row.as_mut() {
+                None => row = Some(r),
+                Some(first) => {
+                    first.steps += r.steps;
+                    first.wall_time_s += r.wall_time_s;
+                }
+            }
+        }
+        let mut row = row.ok_or("empty ensemble")?;
+        let (mean, spread) = mean_spread(&values);
+        row.put("l_flow_nominal_m", values[0]);
+        row.put("l_flow_m", mean);
+        row.put("l_flow_spread_m", spread);
+        row.put("ensemble_members", members as f64);
+        row.extra.insert(
+            "l_flow_members_m".into(),
+            serde_json::Value::from(values.clone()),
+        );
+        rows.push(row);
+        stats.push((mean, spread));
     }
     let n = rows.len();
-    let reference = rows[n - 1].get("l_flow_m").unwrap_or(f64::NAN);
-    let errors: Vec<f64> = rows
+    let (reference, ref_spread) = stats[n - 1];
+    let k = members as f64;
+    let errors: Vec<f64> = stats
         .iter()
-        .map(|r| (r.get("l_flow_m").unwrap_or(f64::NAN) - reference).abs() / reference)
+        .map(|(m, _)| (m - reference).abs() / reference)
         .collect();
-    // Differences against the smallest step always fall for a monotone sequence;
-    // what shows convergence is successive differences that shrink (Richardson).
-    let values: Vec<f64> = rows
+    let noise: Vec<f64> = stats
         .iter()
-        .map(|r| r.get("l_flow_m").unwrap_or(f64::NAN))
+        .map(|(_, s)| 2.0 * ((s * s + ref_spread * ref_spread) / k).sqrt() / reference)
         .collect();
-    let richardson = (n >= 3).then(|| {
+    let values: Vec<f64> = stats.iter().map(|(m, _)| *m).collect();
+    // Richardson on the means, only where the middle difference stands out of
+    // the noise (otherwise its ratio is a ratio of noise)
+    let resolved = n >= 3 && errors[n - 2] > noise[n - 2];
+    let richardson = resolved.then(|| {
         let ratio = steps[n - 3] / steps[n - 2];
         ((values[n - 3] - values[n - 2]).abs() / (values[n - 2] - values[n - 1]).abs()).ln()
             / ratio.ln()
     });
-    let converges = richardson.is_some_and(|p| p.is_finite() && p > 0.0);
+    let converges = n >= 3 && {
+        let coarse = (values[n - 3] - values[n - 2]).abs() / reference;
+        errors[n - 2] <= coarse.max(noise[n - 2])
+    };
     for (k, mut r) in rows.into_iter().enumerate() {
         r.put_opt("richardson_order", richardson.filter(|p| p.is_finite()));
         if k + 1 == n {
-            r.note = "reference (smallest max_dt)".into();
-        } else if quick {
-            r.judge(errors[k], QUICK_THRESHOLD);
-            r.note = "quick bound against max_dt = 1e-3 s".into();
+            r.note = "reference (smallest max_dt), ensemble mean".into();
         } else {
-            r.error = Some(errors[k]);
-            if k + 2 == n && n >= 3 {
-                r.passed = Some(converges);
-                r.note = "passes if successive differences shrink (Richardson order > 0)".into();
+            r.put("difference_noise", noise[k]);
+            if quick {
+                r.judge(errors[k], QUICK_THRESHOLD);
+                r.note = "quick bound against max_dt = 1e-3 s, ensemble means".into();
             } else {
-                r.note = "against the smallest max_dt".into();
+                r.error = Some(errors[k]);
+                if k + 2 == n && n >= 3 {
+                    r.passed = Some(converges);
+                    r.note = "passes if its difference of means is no larger than the coarser step's, or within the noise".into();
+                } else {
+                    r.note = "against the smallest max_dt, ensemble means".into();
+                }
             }
         }
         emit(r);
@@ -202,4 +278,23 @@ fn one_with(case: &str, l0: f64, t_end: f64, max_dt: Option<f64>) -> Result<Row,
         row.put_opt(&format!("t{:.0}_s", 100.0 * d), t);
     }
     Ok(row)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ensemble_spacings_are_distinct_neighbours_of_the_nominal_one() {
+        let l0 = 0.025 / 3.0;
+        let s = ensemble_spacings(l0, 5);
+        assert_eq!(s[0], l0);
+        let ulps: Vec<i64> = s
+            .iter()
+            .map(|x| x.to_bits() as i64 - l0.to_bits() as i64)
+            .collect();
+        assert_eq!(ulps, [0, 1, -1, 2, -2]);
+        assert_eq!(mean_spread(&[1.0, 2.0, 3.0]), (2.0, 1.0));
+        assert_eq!(mean_spread(&[4.0]), (4.0, 0.0));
+    }
 }

@@ -105,8 +105,17 @@ fn extras(r: &Row) -> String {
             if let Some(d) = f("max_dt_s") {
                 out.push(format!("max_dt {d:.0e} s"));
             }
-            if let Some(l) = f("l_flow_m") {
-                out.push(format!("L-flow {l:.3} m"));
+            match (f("l_flow_m"), f("l_flow_spread_m")) {
+                (Some(l), Some(s)) => out.push(format!(
+                    "L-flow {l:.4} m (mean of {:.0}, spread {:.4} m)",
+                    f("ensemble_members").unwrap_or(1.0),
+                    s
+                )),
+                (Some(l), None) => out.push(format!("L-flow {l:.3} m")),
+                _ => {}
+            }
+            if let Some(e) = f("difference_noise") {
+                out.push(format!("noise (2 SE) {}", pct(Some(e))));
             }
             if let Some(p) = f("richardson_order") {
                 out.push(format!("Richardson order {p:.2}"));
