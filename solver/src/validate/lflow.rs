@@ -158,11 +158,10 @@ fn mean_spread(v: &[f64]) -> (f64, f64) {
 /// deviation, `l_flow_members_m` the members, `difference_noise` two standard
 /// errors of the difference of means (relative); `steps` and `wall_time_s`
 /// are the ensemble's totals, the particle counts and PPE iterations the
-/// nominal member's. The
-/// full run passes when the middle step's difference from the reference is no
-/// larger than the coarse step's difference from the middle one, or within
-/// the noise; the Richardson order is given only where that difference is
-/// outside the noise.
+/// nominal member's. The full run passes when the middle step's difference
+/// from the reference is no larger than the coarse step's difference from the
+/// middle one, or within the noise; the Richardson order is given only where
+/// that difference is outside the noise.
 pub fn run_timestep(quick: bool, emit: &mut dyn FnMut(Row)) -> Result<(), String> {
     let l0 = if quick {
         0.024
