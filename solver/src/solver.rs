@@ -495,14 +495,9 @@ impl<const D: usize> Solver<D> {
             sort_walls(&self.grid, &mut self.p, &mut self.cells);
             self.walls_sorted = true;
         }
-        let fs = self.p.fluid_start();
-        let (perm, fluid) = sort_by_cell(&self.grid, &self.p.pos[fs..], fs);
-        self.p.permute_fluid(&perm);
-        self.cells.fluid = fluid;
-        let skin = (0.5 * l0).max(reach);
-        let re = self.kernel.re_n.max(self.kernel.re_l);
-        let cutoff = (re + skin).min(self.grid.cell);
-        self.nbr_skin = cutoff - re;
+        sort_fluid(&self.grid, &mut self.p, &mut self.cells);
+        let cutoff = self.list_cutoff(reach);
+        self.nbr_skin = cutoff - self.kernel.re_n.max(self.kernel.re_l);
         self.nbr_drift = 0.0;
         self.nbr_builds += 1;
         build_list_into(
@@ -519,6 +514,14 @@ impl<const D: usize> Solver<D> {
             &mut self.filter_scratch,
             &mut self.nbr_n,
         );
+    }
+
+    /// Cutoff of a fresh neighbour list: the larger effective radius plus a
+    /// skin of half a spacing or `reach` (how far a pair can close in the
+    /// step), whichever is larger, at most a grid cell.
+    fn list_cutoff(&self, reach: f64) -> f64 {
+        let re = self.kernel.re_n.max(self.kernel.re_l);
+        (re + (0.5 * self.kernel.l0).max(reach)).min(self.grid.cell)
     }
 
     /// Effective viscosity and unyielded flag from the stored shear rates.
@@ -599,13 +602,9 @@ impl<const D: usize> Solver<D> {
         if !self.walls_sorted {
             sort_walls(grid, &mut q, &mut cells);
         }
-        let fs = q.fluid_start();
-        let (perm, fluid) = sort_by_cell(grid, &q.pos[fs..], fs);
-        q.permute_fluid(&perm);
-        cells.fluid = fluid;
-        // the cutoff of a build at rest (`prepare_neighbors(0.0, None)`)
-        let cutoff = (k.re_n.max(k.re_l) + 0.5 * k.l0).min(grid.cell);
-        let list = build_list(grid, &cells, &q, &q.pos, cutoff);
+        let perm = sort_fluid(grid, &mut q, &mut cells);
+        // the cutoff of a build at rest
+        let list = build_list(grid, &cells, &q, &q.pos, self.list_cutoff(0.0));
         measure_rates(k, spec, &q, &list, &list, &mut gaps, &mut raw, &mut rates);
         let mut out = vec![0.0; rates.len()];
         for (sorted, &orig) in perm.iter().enumerate() {
@@ -1195,6 +1194,21 @@ fn sort_walls<const D: usize>(grid: &Grid<D>, p: &mut Particles<D>, cells: &mut 
     permute_range(p, nd, &perm_w);
     cells.dummy = dummy;
     cells.wall = wall;
+}
+
+/// Sort the fluid particles by cell (after the walls: their index range
+/// follows) and record their cell ranges in `cells`; returns the permutation,
+/// `perm[new] = old` in fluid indices.
+fn sort_fluid<const D: usize>(
+    grid: &Grid<D>,
+    p: &mut Particles<D>,
+    cells: &mut GroupCells,
+) -> Vec<u32> {
+    let fs = p.fluid_start();
+    let (perm, fluid) = sort_by_cell(grid, &p.pos[fs..], fs);
+    p.permute_fluid(&perm);
+    cells.fluid = fluid;
+    perm
 }
 
 fn permute_range<const D: usize>(p: &mut Particles<D>, base: usize, perm: &[u32]) {
