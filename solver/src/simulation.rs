@@ -277,8 +277,10 @@ impl Simulation {
     }
 
     /// [`Simulation::fill_fluid_particles`] for readers that do not use
-    /// `shear_rate` (it is NaN): nothing is measured for them.
-    pub(crate) fn fill_fluid_particles_without_shear_rates(&self, out: &mut Vec<ParticleState>) {
+    /// `shear_rate` (it is NaN): nothing is measured for them (for water
+    /// the rates cost a pass over the neighbour list on the first read
+    /// after a step).
+    pub fn fill_fluid_particles_without_shear_rates(&self, out: &mut Vec<ParticleState>) {
         dispatch!(self, s => s.fill_fluid_without_shear_rates(out))
     }
 

@@ -106,6 +106,7 @@ fn run_ours(spacing: f64, courant: Option<f64>) -> Result<Outcome, String> {
     let mut steps = 0;
     // our particles measured by the front rule used for salva (outside the timing)
     let mut peer_measure = vec![(0.0, 1.0)];
+    let (mut particles, mut pos) = (Vec::new(), Vec::new());
     while sim.time() < END - 1e-12 {
         let t0 = Instant::now();
         sim.step().map_err(|e| e.to_string())?;
@@ -113,11 +114,14 @@ fn run_ours(spacing: f64, courant: Option<f64>) -> Result<Outcome, String> {
         steps += 1;
         let o = sim.observables();
         series.push((o.time_s * ts, o.flow_distance_m / A));
-        let pos: Vec<Vector2<f32>> = sim
-            .fluid_particles()
-            .iter()
-            .map(|p| Vector2::new(p.position[0] as f32, p.position[1] as f32))
-            .collect();
+        // positions only: water's shear rates would be measured for nothing
+        sim.fill_fluid_particles_without_shear_rates(&mut particles);
+        pos.clear();
+        pos.extend(
+            particles
+                .iter()
+                .map(|p| Vector2::new(p.position[0] as f32, p.position[1] as f32)),
+        );
         // the flow distance never falls; neither does this
         let last = peer_measure.last().map_or(1.0, |s| s.1);
         let z = salva_front(&pos, spacing) / A;

@@ -197,10 +197,8 @@ pub fn run_timestep(quick: bool, emit: &mut dyn FnMut(Row)) -> Result<(), String
         row.put("l_flow_m", mean);
         row.put("l_flow_spread_m", spread);
         row.put("ensemble_members", members as f64);
-        row.extra.insert(
-            "l_flow_members_m".into(),
-            serde_json::Value::from(values.clone()),
-        );
+        row.extra
+            .insert("l_flow_members_m".into(), serde_json::Value::from(values));
         rows.push(row);
         stats.push((mean, spread));
     }
