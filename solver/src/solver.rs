@@ -843,21 +843,29 @@ impl<const D: usize> Solver<D> {
     }
 
     /// Moves the corrected positions x* by the shifts of the `shifting`
-    /// module (scale `|u| dt` of each particle's corrected velocity), with the
-    /// free-surface flags of this step's PPE.
+    /// module (scale `|u| dt` of each particle's corrected velocity, 0 for an
+    /// unyielded particle: a plug moves rigidly), with the free-surface flags
+    /// of this step's PPE.
     fn shift(&mut self, dt: f64) {
         let fs = self.p.fluid_start();
         let nf = self.p.n_fluid();
         let first = self.p.n_dummy;
         let surface = &self.surface;
         let u_star = &self.u_star;
+        let unyielded = &self.p.derived.unyielded;
         // `grad` is free here: the correction has been applied
         let mut shift = std::mem::take(&mut self.grad);
         shifting::displacements(
             &self.kernel,
             &self.nbr,
             &self.x_star,
-            |f| u_star[f].norm() * dt,
+            |f| {
+                if unyielded.get(f).copied().unwrap_or(false) {
+                    0.0
+                } else {
+                    u_star[f].norm() * dt
+                }
+            },
             nf,
             fs,
             |f| surface.get(fs + f - first).copied().unwrap_or(true),

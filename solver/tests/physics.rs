@@ -281,3 +281,69 @@ fn film_keeps_its_plug_where_the_spacing_resolves_the_yield_surface() {
     let ratio = row.get("plug_resolution_ratio").expect("ratio");
     assert!((ratio - l0 / (beta * y0)).abs() < 1e-12, "ratio {ratio}");
 }
+
+/// A block of concrete in free fall moves as a rigid body: every particle is
+/// unyielded (no shear), so particle shifting leaves it alone (`shifting`
+/// module: a rigid plug does not deform, and a shift scaled by `|u| dt`
+/// would move its particles against each other). Measured: the largest change
+/// of a distance to the block's first particle after 0.15 s of fall (0.11 m,
+/// 1.5 m/s at the end) is 3e-17 m with the rule; without it (every fluid
+/// particle shifts) 2.5 mm = 0.25 l0, and the distorted block shears and
+/// yields.
+#[test]
+fn a_falling_unyielded_block_keeps_its_shape() {
+    let text = r#"
+name = "falling-block"
+dimension = 2
+particle_spacing = 0.01
+gravity = [0.0, -9.81]
+[material]
+model = "bingham"
+density = 2300.0
+yield_stress = 500.0
+plastic_viscosity = 50.0
+beta = 0.02
+[[walls]]
+shape = "box"
+min = [-0.3, -0.4]
+max = [0.4, -0.3]
+[[fluid]]
+min = [0.0, 0.0]
+max = [0.1, 0.1]
+[time]
+end_time = 0.15
+[solver]
+particle_shifting = 0.3
+"#;
+    let scene = Scene::from_toml_str(text).expect("scene");
+    let mut sim = Simulation::from_scene(&scene).expect("simulation");
+    let by_id = |sim: &Simulation| {
+        let mut v: Vec<_> = sim
+            .fluid_particles()
+            .into_iter()
+            .map(|p| (p.id, p.position, p.unyielded))
+            .collect();
+        v.sort_by_key(|p| p.0);
+        v
+    };
+    let start = by_id(&sim);
+    while sim.time() < 0.15 - 1e-9 {
+        sim.step().expect("step");
+    }
+    let end = by_id(&sim);
+    let dist = |a: [f64; 3], b: [f64; 3]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+    let worst = start
+        .iter()
+        .zip(&end)
+        .map(|(s, e)| (dist(s.1, start[0].1) - dist(e.1, end[0].1)).abs())
+        .fold(0.0f64, f64::max);
+    let fall = start[0].1[1] - end[0].1[1];
+    assert!(fall > 0.09, "the block fell {fall} m");
+    eprintln!("worst {worst} m, fall {fall} m");
+    assert!(worst < 1e-4 * 0.01, "shape changed by {worst} m");
+    let yielded = end.iter().filter(|p| !p.2).count();
+    assert_eq!(
+        yielded, 0,
+        "{yielded} particles of the falling block yielded"
+    );
+}

@@ -408,7 +408,8 @@ pub struct SolverSpec {
     pub smooth_strain_rate: bool,
     /// Particle shifting coefficient C (Xu, Stansby & Laurence 2009; the
     /// `shifting` module): each step a particle moves by about C |u| dt along
-    /// the sum that spreads crowded neighbours apart. Default 0.3; 0 turns it off.
+    /// the sum that spreads crowded neighbours apart; unyielded particles (a
+    /// plug, which moves rigidly) do not. Default 0.3; 0 turns it off.
     #[serde(default = "default_shifting")]
     pub particle_shifting: f64,
     /// Sleeping particles (issue 7, `crate::sleep`), m/s: a fluid particle that

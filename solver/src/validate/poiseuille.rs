@@ -36,7 +36,8 @@
 //! `eta + tau_y / gdot` and really shears, and the row above it follows. What
 //! sets the erosion is `lambda = G l0 / (eta pi_c) = l0 / (beta y0)`, the shear
 //! rate gained over one spacing in units of the threshold: at 5 mm
-//! (plug from the profile, particle shifting off / on)
+//! (plug from the profile, particle shifting off / on for every particle, as
+//! before unyielded particles stopped shifting)
 //!
 //! | beta | lambda | plug (theory 15 mm) |
 //! |---|---:|---|
@@ -51,12 +52,21 @@
 //! to show both effects; the threshold binds on the seed's beta with the
 //! default shifting.
 //!
-//! Particle shifting is the second cause, and at fine spacings the larger: it
-//! moves a plug by `C |u| dt` per step although the plug does not deform
+//! Particle shifting was the second cause, and at fine spacings the larger: it
+//! moved a plug by `C |u| dt` per step although the plug does not deform
 //! (the scale is not Galilean invariant), and the per-particle shear rates in
-//! the plug scatter (p10-p90 0.27-2.6 1/s at 2.5 mm, beta 0.2, against
-//! 0.14-0.29 without). At 2.5 mm and beta 0.2 the plug is 2.3 mm with it and
-//! 15.9 mm without; the profile error 4.9 / 2.0 %. Tried and not kept:
+//! the plug scattered (p10-p90 0.27-2.6 1/s at 2.5 mm, beta 0.2, against
+//! 0.14-0.29 without). So unyielded particles no longer shift (`shifting`
+//! module). At 2.5 mm (plug from the profile, profile error):
+//!
+//! | beta | every particle shifting | unyielded ones do not (default) | no shifting |
+//! |---|---|---|---|
+//! | 0.02 | 0.5 mm, 3.47 % | 2.6 mm, 3.02 % | 8.1 mm, 2.71 % |
+//! | 0.2 | 2.3 mm, 4.87 % | 13.3 mm, 4.14 % | 15.9 mm, 2.04 % |
+//!
+//! (`concrete-mps validate bingham-poiseuille`, before and after the rule.)
+//! The plug's own particles no longer move against each other; what is left
+//! is the yielded rows' shifting next to it. Tried and not kept:
 //! - a shift scale from the neighbours' relative speed (`max |u_j - u_i| dt`,
 //!   zero in a rigid plug): at 2.5 mm plug 0.5 -> 8.0 mm, but the profile
 //!   error 3.5 -> 4.8 %, the dam break 14.3 -> 17.5 %, the hydrostatic peak
