@@ -262,7 +262,8 @@ fn lflow_sweep_is_monotone_in_yield_stress() {
 /// The inclined Bingham film (`validate bingham-poiseuille`) keeps its plug
 /// where the spacing resolves the jump of the shear rate at the yield surface:
 /// at 10 mm and beta 0.35, `l0 / (beta y0)` is 1.9 (the module doc of
-/// `validate::poiseuille`). Measured 14.5 mm against the ideal 15 mm (the
+/// `validate::poiseuille`). Measured 14.3 mm (14.5 mm while unyielded
+/// particles still shifted) against the ideal 15 mm (the
 /// bi-viscous plug is `(1 + beta) y0` = 20.3 mm); at the seed's beta 0.02 the
 /// same film keeps 0.8 mm of it, and a plug with the plastic viscosity only
 /// (no stiff plug) would keep none.

@@ -73,7 +73,8 @@ fn validate_quick_passes_and_writes_the_report() {
         && o.get("beta").is_some()
         && o.get("model").is_some()));
     // The shallow-layer model handed each slump's deposit at 2 s ends near the
-    // run at 4 s (measured 0.3 / 0.6 % at 20 mm); a model that did not move
+    // run at 4 s (measured 1.5 / 1.1 % at 20 mm, beta 0.02 / 0.001; 0.3 / 0.6 % while
+    // unyielded particles still shifted); a model that did not move
     // would sit at the 2 s front, about 8 % behind.
     for o in list.iter().filter(|o| o["case"] == "slump-arrest") {
         let e = o["error_vs_lubrication"]
