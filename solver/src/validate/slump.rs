@@ -30,9 +30,11 @@
 //! The theory itself is not at its arrest shape by `END_TIME`. Its own
 //! dynamics (the shallow-layer model of [`super::lubrication`]) approach the
 //! arrest as 1/t: handed the run's deposit at 2 s (10 mm, beta 0.001), that
-//! model's front is at 0.780 / 0.805 / 0.825 / 0.835 / 0.845 / 0.855 / 0.860 m at
-//! 5 / 10 / 20 / 30 / 60 / 120 / 300 s (5 mm cells; 0.820 m at 20 s when
-//! handed the deposit at 5 s instead), against 0.859 m at arrest. So at 20 s
+//! model's front is at 0.7825 / 0.8075 / 0.8275 / 0.835 / 0.8475 / 0.855 /
+//! 0.860 m at 5 / 10 / 20 / 30 / 60 / 120 / 300 s (2.5 mm cells, ninth
+//! session; a numpy prototype on 5 mm cells gave the same within 5 mm, and
+//! 0.820 m at 20 s when handed the deposit at 5 s instead), against 0.859 m
+//! at arrest. So at 20 s
 //! the exact Bingham model is still about 4 % short, and a run that followed
 //! it exactly would show a 4 % `error`. Its late motion is a yielded layer
 //! only `Y` = 3-4 mm thick under a pseudo-plug (at 30 s), thinner than the
@@ -41,28 +43,29 @@
 //! deposit at [`LUBRICATION_START`], scaled to the released area) is at the
 //! row's end time, and `error_vs_lubrication`, the run-out's distance from it.
 //! The judged `error` stays the issue's: against the arrest run-out. At the
-//! 60 s end (eighth session) the beta 0.001 rows are 0.01-0.19 % from that
-//! model (0.845 m at 10 and 5 mm, 1.7 % short of the arrest), beta 0.005 is
-//! 0.5 % from it, and the seed's beta 0.02 has crept 3-9 % past it.
+//! 60 s end (ninth session, unyielded particles not shifting) the beta 0.001
+//! rows are 0.6 / 1.1 / 3.3 % from that model at 5 / 10 / 20 mm (0.01-0.19 %
+//! while they still shifted), beta 0.005 is 0.3 % from it, and the seed's beta
+//! 0.02 has crept 3.4-5.6 % past it (3-9 % before).
 
 use super::{Meter, Row};
 use crate::{RheologyModel, Scene, Simulation};
 
 /// Fixed end of every slump run (s). The arrest is approached as 1/t (module
 /// doc): the shallow-layer model handed the 10 mm, beta 0.001 deposit at 2 s
-/// is 4 % short of the arrest run-out at 20 s (the end time until the eighth
-/// session), 1.7 % at 60 s and 0.5 % at 120 s, and that run creeps on with it
-/// (run-out 0.807 / 0.817 / 0.845 / 0.850 m at 20 / 30 / 60 / 120 s, against
-/// 0.859 m). 60 s brings the comparison within 2 % of the theory's own
-/// arrest at a third of the cost of 120 s.
+/// is 3.7 % short of the arrest run-out at 20 s (the end time until the eighth
+/// session), 1.4 % at 60 s and 0.5 % at 120 s, and that run creeps on with it
+/// (run-out 0.806 / 0.817 / 0.838 / 0.859 m at 20 / 30 / 60 / 120 s, against
+/// 0.859 m; ninth session). 60 s brings the comparison within 2 % of the
+/// theory's own arrest at half the cost of 120 s.
 pub const END_TIME: f64 = 60.0;
 /// Quick end time (s).
 pub const QUICK_END_TIME: f64 = 4.0;
 /// When the run's profile is handed to the shallow-layer model
 /// ([`super::lubrication`]), which then runs on to the end time (s). By 2 s
-/// the collapse is over: at 10 mm the deposit is 0.085 m high and 0.74 m long
-/// and its front moves at about 1 cm/s (0.739 m at 2 s, 0.772 m at 5 s), a
-/// Reynolds number `rho U h / eta` of about 0.04.
+/// the collapse is over: at 10 mm and beta 0.001 the deposit is 0.084 m high
+/// and 0.74 m long and its front moves at 1-2 cm/s (0.739 m at 2 s, 0.774 m
+/// at 5 s), a Reynolds number `rho U h / eta` of 0.05-0.07.
 pub const LUBRICATION_START: f64 = 2.0;
 /// Cell width of the shallow-layer model (m): its front is known to this.
 pub const LUBRICATION_DX: f64 = 2.5e-3;
