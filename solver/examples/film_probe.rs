@@ -3,9 +3,30 @@
 //! the spread of the particles' shear rates against the analytic rate, and the
 //! plug depth from the mean profile. `NOSMOOTH=1` turns off the Shepard
 //! smoothing of the strain rate, `PBETA=0.2` sets beta (default the seed's
-//! 0.02), `PSHIFT=0` the particle shifting coefficient.
+//! 0.02), `PSHIFT=0` the particle shifting coefficient. `PWINDOW=1` follows
+//! every particle of the middle third through the last 0.1 s instead and
+//! prints, per row, the spread of the particles' time-mean shear rates and the
+//! median of their standard deviations in time (how much of the shear rate is
+//! noise from step to step).
+use std::collections::HashMap;
+
 use concrete_mps::validate::poiseuille as pz;
 use concrete_mps::Simulation;
+
+/// Sum, sum of squares and count of one particle's shear rate, and its last height.
+#[derive(Default)]
+struct Track {
+    sum: f64,
+    sum_sq: f64,
+    n: usize,
+    y: f64,
+}
+
+fn sorted(mut v: Vec<f64>) -> Vec<f64> {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v
+}
+
 fn main() {
     let l0: f64 = std::env::args()
         .nth(1)
@@ -21,9 +42,25 @@ fn main() {
     if let Some(c) = env("PSHIFT") {
         sc.solver.particle_shifting = c;
     }
+    let window = std::env::var_os("PWINDOW").is_some();
+    let (x1, x2) = (pz::LAYER_LENGTH / 3.0, 2.0 * pz::LAYER_LENGTH / 3.0);
+    let mut tracks: HashMap<u32, Track> = HashMap::new();
+    let mut window_steps = 0usize;
     let mut sim = Simulation::from_scene(&sc).unwrap();
     while sim.time() < pz::END_TIME {
         sim.step().unwrap();
+        if window && sim.time() > pz::END_TIME - 0.1 {
+            window_steps += 1;
+            for p in sim.fluid_particles() {
+                if p.position[0] >= x1 && p.position[0] <= x2 {
+                    let t = tracks.entry(p.id).or_default();
+                    t.sum += p.shear_rate;
+                    t.sum_sq += p.shear_rate * p.shear_rate;
+                    t.n += 1;
+                    t.y = p.position[1];
+                }
+            }
+        }
     }
     let beta = sc.material.beta;
     let pi_c = beta * tau / pz::VISCOSITY;
@@ -34,26 +71,57 @@ fn main() {
         pz::plug_from_profile(&pz::row_speeds(&particles), l0, pi_c),
         tau / g
     );
-    let mut rows: Vec<Vec<f64>> = particles
-        .iter()
-        .map(|r| r.iter().map(|p| p.shear_rate).collect())
-        .collect();
-    for (k, r) in rows.iter_mut().enumerate().rev() {
-        r.sort_by(|a, b| a.partial_cmp(b).unwrap());
-        let s = pz::HALF_WIDTH - (k as f64 + 0.5) * l0;
-        let exact = if s < tau / g {
+    let exact = |s: f64| {
+        if s < tau / g {
             g * s / eta_0
         } else {
             g * (s - tau / g) / pz::VISCOSITY
-        };
+        }
+    };
+    if window {
+        // (time mean, standard deviation in time) of the particles that stayed
+        // in the middle third for at least half the window, by their last row
+        let mut rows: Vec<Vec<(f64, f64)>> = vec![Vec::new(); particles.len()];
+        for t in tracks.values().filter(|t| 2 * t.n >= window_steps) {
+            let mean = t.sum / t.n as f64;
+            let sd = (t.sum_sq / t.n as f64 - mean * mean).max(0.0).sqrt();
+            let k = (t.y / l0).floor();
+            if k >= 0.0 && (k as usize) < rows.len() {
+                rows[k as usize].push((mean, sd));
+            }
+        }
+        println!("{window_steps} steps in the last 0.1 s, pi_c {pi_c:.4} 1/s");
+        for (k, r) in rows.iter().enumerate().rev().filter(|(_, r)| !r.is_empty()) {
+            let s = pz::HALF_WIDTH - (k as f64 + 0.5) * l0;
+            let m = sorted(r.iter().map(|v| v.0).collect());
+            let sd = sorted(r.iter().map(|v| v.1).collect());
+            println!(
+                "s={:.4} n={} time-mean gdot median {:.3} p10 {:.3} p90 {:.3} exact {:.3} | sd in time median {:.3}",
+                s,
+                m.len(),
+                m[m.len() / 2],
+                m[m.len() / 10],
+                m[9 * m.len() / 10],
+                exact(s),
+                sd[sd.len() / 2]
+            );
+        }
+        return;
+    }
+    for (k, r) in particles.iter().enumerate().rev() {
+        if r.is_empty() {
+            continue;
+        }
+        let v = sorted(r.iter().map(|p| p.shear_rate).collect());
+        let s = pz::HALF_WIDTH - (k as f64 + 0.5) * l0;
         println!(
             "s={:.4} n={} gdot median {:.3} p10 {:.3} p90 {:.3} exact {:.3} pi_c {:.3}",
             s,
-            r.len(),
-            r[r.len() / 2],
-            r[r.len() / 10],
-            r[9 * r.len() / 10],
-            exact,
+            v.len(),
+            v[v.len() / 2],
+            v[v.len() / 10],
+            v[9 * v.len() / 10],
+            exact(s),
             pi_c
         );
     }

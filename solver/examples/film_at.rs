@@ -1,0 +1,38 @@
+//! One row of `validate bingham-poiseuille` at any spacing: the inclined
+//! Bingham film of `validate/poiseuille.rs` (plug 0.3 H), its profile error and
+//! plug, printed as the validation row's JSON. For spacings finer than the
+//! validation's 2.5 mm, to test how the seed-beta plug converges
+//! (`l0 / (beta y0)`, the erosion parameter of that module's doc).
+//!
+//! `film_at L0 [BETA] [THREADS] [SHIFTING]`, e.g. `film_at 0.00125 0.02 2`;
+//! SHIFTING replaces the scene's particle shifting coefficient (0: off).
+use concrete_mps::validate::poiseuille as pz;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |k: usize| args.get(k).and_then(|s| s.parse::<f64>().ok());
+    let Some(l0) = arg(1) else {
+        eprintln!("usage: film_at L0 [BETA] [THREADS] [SHIFTING]");
+        std::process::exit(2);
+    };
+    let beta = arg(2).unwrap_or(0.02);
+    let threads = arg(3).unwrap_or(1.0) as usize;
+    let shifting = arg(4);
+    let pool = match concrete_mps::thread_pool(threads) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("thread pool: {e}");
+            std::process::exit(1);
+        }
+    };
+    match pool.install(|| pz::flowing_with(l0, beta, pz::PLUG_FRACTION, shifting)) {
+        Ok(row) => match serde_json::to_string_pretty(&row) {
+            Ok(s) => println!("{s}"),
+            Err(e) => eprintln!("json: {e}"),
+        },
+        Err(e) => {
+            eprintln!("film at {l0} m: {e}");
+            std::process::exit(1);
+        }
+    }
+}
