@@ -18,7 +18,16 @@
 //!
 //! Measured on the middle third of the layer at the end: per row of particles
 //! (bins of one spacing above the floor) the mean speed along the slope.
-//! Error: relative L2 error of that profile against `u(s)`. Plug: the depth
+//! Error: relative L2 error of that profile against `u(s)` for the layer's
+//! thickness there at the end (`middle_thickness`, from the particle count).
+//! The finite layer thins while it flows: by 0.1-0.7 % of H at 5 and 2.5 mm
+//! at 0.5 s (none at 10 mm), which alone slows the plug by 0.4-2.1 %. Against
+//! the initial H (`profile_error_initial_thickness`, reported beside it; the
+//! measure until the tenth session) the film without shifting read 3.4 /
+//! 2.5 / 2.7 % at 10 / 5 / 2.5 mm, as if it did not converge; against its own
+//! thickness it reads 3.4 / 2.2 / 1.3 %, while the default shifting's 4.8 /
+//! 2.3 / 3.0 % become 4.8 / 3.0 / 4.1 %: its plug runs 5 % fast on a layer
+//! that should run 1.5 % slow, and the old measure let the two cancel. Plug: the depth
 //! below the surface at which the shear rate of that mean profile first exceeds
 //! the bi-viscous threshold `pi_c` (linear between row interfaces), against `y0`,
 //! in spacings; the thickness of the rows whose particles are mostly unyielded
@@ -62,12 +71,13 @@
 //! (the scale is not Galilean invariant), and the per-particle shear rates in
 //! the plug scattered (p10-p90 0.27-2.6 1/s at 2.5 mm, beta 0.2, against
 //! 0.14-0.29 without). So unyielded particles no longer shift (`shifting`
-//! module). At 2.5 mm (plug from the profile, profile error):
+//! module). At 2.5 mm (plug from the profile, profile error against the
+//! initial H, as measured then; against the layer's own thickness in brackets):
 //!
 //! | beta | every particle shifting | unyielded ones do not (default) | no shifting |
 //! |---|---|---|---|
-//! | 0.02 | 0.5 mm, 3.47 % | 2.6 mm, 3.02 % | 8.1 mm, 2.71 % |
-//! | 0.2 | 2.3 mm, 4.87 % | 13.3 mm, 4.14 % | 15.9 mm, 2.04 % |
+//! | 0.02 | 0.5 mm, 3.47 % | 2.6 mm, 3.02 % (4.06 %) | 8.1 mm, 2.71 % (1.31 %) |
+//! | 0.2 | 2.3 mm, 4.87 % | 13.3 mm, 4.14 % (5.52 %) | 15.9 mm, 2.04 % (1.63 %) |
 //!
 //! (`concrete-mps validate bingham-poiseuille`, before and after the rule.)
 //! The plug's own particles no longer move against each other; what is left
@@ -192,10 +202,11 @@ end_time = {END_TIME}
     Scene::from_toml_str(&text).map_err(|e| e.to_string())
 }
 
-/// Per-row mean speed along the slope and unyielded share over the middle
-/// third of the layer; `centres` are the distances of the rows from the surface.
+/// Per-row mean speed along the slope (rows of one spacing from the floor up)
+/// and unyielded share over the middle third of the layer, and the layer's
+/// thickness there ([`middle_thickness`]).
 struct Profile {
-    centres: Vec<f64>,
+    thickness: f64,
     speed: Vec<f64>,
     unyielded: Vec<f64>,
 }
@@ -235,12 +246,30 @@ fn row_means(rows: &[Vec<ParticleState>], f: impl Fn(&ParticleState) -> f64) -> 
         .collect()
 }
 
+/// Thickness of the layer over the middle third (m), from its volume: the
+/// particles in `columns` bins one spacing wide from `LAYER_LENGTH / 3` on,
+/// each carrying the area `l0^2` the PPE holds it to (`n* = n0`), over the
+/// bins' length. At t = 0 every bin holds one lattice column, so this is
+/// `HALF_WIDTH` exactly; the top particles' height would read the free
+/// surface's own settling (a fraction of `l0`) as thinning. The finite layer
+/// does thin while it flows (the module doc), and the analytic profile of the
+/// thinner layer is the one it must match.
+pub fn middle_thickness(sim: &Simulation, l0: f64) -> f64 {
+    let x1 = LAYER_LENGTH / 3.0;
+    let columns = ((LAYER_LENGTH / 3.0 / l0).round()).max(1.0);
+    let x2 = x1 + columns * l0;
+    let count = sim
+        .fluid_particles()
+        .iter()
+        .filter(|p| (x1..x2).contains(&p.position[0]))
+        .count();
+    count as f64 * l0 / columns
+}
+
 fn middle_profile(sim: &Simulation, l0: f64) -> Profile {
     let rows = middle_rows(sim, l0);
     Profile {
-        centres: (0..rows.len())
-            .map(|k| HALF_WIDTH - (k as f64 + 0.5) * l0)
-            .collect(),
+        thickness: middle_thickness(sim, l0),
         speed: row_speeds(&rows),
         unyielded: row_means(&rows, |p| if p.unyielded { 1.0 } else { 0.0 }),
     }
@@ -313,19 +342,9 @@ pub fn flowing_with(
         }
     })?;
     let prof = middle_profile(&sim, l0);
-    let (mut num, mut den) = (0.0, 0.0);
-    for (x, u) in prof.centres.iter().zip(&prof.speed) {
-        let exact = bingham_speed(*x, HALF_WIDTH, g, VISCOSITY, tau);
-        if u.is_finite() {
-            num += (u - exact).powi(2);
-            den += exact.powi(2);
-        }
-    }
-    let error = if den > 0.0 {
-        (num / den).sqrt()
-    } else {
-        f64::NAN
-    };
+    // against the layer as it is, and against the initial thickness
+    let error = profile_error(&prof.speed, prof.thickness, l0, tau);
+    let error_initial = profile_error(&prof.speed, HALF_WIDTH, l0, tau);
     let y0 = tau / g;
     let rigid_rows = prof.unyielded.iter().filter(|f| **f >= 0.5).count();
     let plug_flags = rigid_rows as f64 * l0;
@@ -333,6 +352,8 @@ pub fn flowing_with(
     let plug_sim = plug_from_profile(&prof.speed, l0, pi_c);
     let u_plug = centre_speed(&prof);
     row.error = Some(error);
+    row.put("profile_error_initial_thickness", error_initial);
+    row.put("layer_thickness_m", prof.thickness);
     row.put("yield_stress_pa", tau);
     row.put("plug_thickness_m", plug_sim);
     row.put("plug_thickness_theory_m", y0);
@@ -349,6 +370,27 @@ pub fn flowing_with(
         plug_before.map(|b| (u_plug - b) / u_plug),
     );
     Ok(row)
+}
+
+/// Relative L2 error of the row speeds `speed` (bins of `l0` from the floor
+/// up) against the analytic profile of a layer `thickness` thick with yield
+/// stress `tau`; NaN where nothing compares.
+fn profile_error(speed: &[f64], thickness: f64, l0: f64, tau: f64) -> f64 {
+    let g = body_force();
+    let (mut num, mut den) = (0.0, 0.0);
+    for (k, u) in speed.iter().enumerate() {
+        let s = thickness - (k as f64 + 0.5) * l0;
+        let exact = bingham_speed(s, thickness, g, VISCOSITY, tau);
+        if u.is_finite() {
+            num += (u - exact).powi(2);
+            den += exact.powi(2);
+        }
+    }
+    if den > 0.0 {
+        (num / den).sqrt()
+    } else {
+        f64::NAN
+    }
 }
 
 /// Depth below the surface (m) of the plug of a mean speed profile `speed`
@@ -486,5 +528,44 @@ mod tests {
         assert!((bingham_speed(0.0, h, g, eta, 0.0) - g * h * h / (2.0 * eta)).abs() < 1e-12);
         // above the threshold nothing flows
         assert_eq!(bingham_speed(0.0, h, g, eta, 2.0 * g * h), 0.0);
+    }
+
+    /// The profile error measures against the layer's own thickness: rows of a
+    /// layer 1 % thinner than H, sampled from its analytic profile, compare
+    /// exactly with that thickness and not with H (which reads a few percent
+    /// off, the size of the effect the measure removes).
+    #[test]
+    fn profile_error_compares_with_the_given_thickness() {
+        let g = body_force();
+        let l0 = 0.0025;
+        let tau = PLUG_FRACTION * g * HALF_WIDTH;
+        let h = 0.99 * HALF_WIDTH;
+        let rows = (HALF_WIDTH / l0).round() as usize;
+        let speed: Vec<f64> = (0..rows)
+            .map(|k| {
+                let s = h - (k as f64 + 0.5) * l0;
+                if s < 0.0 {
+                    f64::NAN
+                } else {
+                    bingham_speed(s, h, g, VISCOSITY, tau)
+                }
+            })
+            .collect();
+        assert!(profile_error(&speed, h, l0, tau) < 1e-12);
+        let off = profile_error(&speed, HALF_WIDTH, l0, tau);
+        assert!(off > 0.01 && off < 0.1, "error against H: {off}");
+    }
+
+    /// Before the film moves, its thickness from the middle third's particle
+    /// count is the initial H at every validation spacing: one lattice column
+    /// per bin, so a change later is the layer's, not the binning's.
+    #[test]
+    fn middle_thickness_reads_the_initial_layer() {
+        for l0 in [0.01, 0.005] {
+            let tau = PLUG_FRACTION * body_force() * HALF_WIDTH;
+            let sim = Simulation::from_scene(&scene(l0, tau, 0.02).unwrap()).unwrap();
+            let h = middle_thickness(&sim, l0);
+            assert!((h - HALF_WIDTH).abs() < 1e-12, "l0 {l0}: {h} m");
+        }
     }
 }

@@ -99,6 +99,16 @@ fn extras(r: &Row) -> String {
             if let Some(r) = f("plug_resolution_ratio") {
                 out.push(format!("l0 / (beta y0) {r:.1}"));
             }
+            if let (Some(h), Some(e)) =
+                (f("layer_thickness_m"), f("profile_error_initial_thickness"))
+            {
+                out.push(format!(
+                    "layer {:.2} mm thick (error against the initial {:.0} mm: {})",
+                    1000.0 * h,
+                    1000.0 * super::poiseuille::HALF_WIDTH,
+                    pct(Some(e))
+                ));
+            }
             if let (Some(v), Some(c)) = (f("peak_speed_m_s"), f("creep_bound_m_s")) {
                 out.push(format!(
                     "at rest: peak {:.1} mm/s, bi-viscous creep bound {:.1} mm/s",
