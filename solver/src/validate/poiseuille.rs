@@ -561,7 +561,7 @@ mod tests {
     /// per bin, so a change later is the layer's, not the binning's.
     #[test]
     fn middle_thickness_reads_the_initial_layer() {
-        for l0 in [0.01, 0.005] {
+        for l0 in [0.01, 0.005, 0.0025] {
             let tau = PLUG_FRACTION * body_force() * HALF_WIDTH;
             let sim = Simulation::from_scene(&scene(l0, tau, 0.02).unwrap()).unwrap();
             let h = middle_thickness(&sim, l0);
