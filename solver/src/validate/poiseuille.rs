@@ -59,10 +59,11 @@
 //! `lambda <~ 2`, i.e. `l0 <~ 2 beta y0`: 0.6 mm for this plug at the seed's
 //! beta, if nothing else eroded it. Finer than the validation's spacings it
 //! does not work out (`examples/film_at.rs`, docs/BENCH.md "Tenth session"):
-//! at 1.25 mm with the default shifting the profile error is 9.15 % and the
-//! plug is gone (the shifting of the yielded rows stirs the plug, below);
-//! without shifting the error is 3.17 % and the unyielded rows are 10 mm
-//! thick, eroded from below over about 5.5 mm (7.5 mm at 2.5 mm). The full run
+//! at 1.25 mm with the default shifting the profile error is 10.8 % (9.15 %
+//! against the initial H) and the plug is gone (the shifting of the yielded
+//! rows stirs the plug, below); without shifting the error is 1.74 % (3.17 %)
+//! and the unyielded rows are 10 mm thick, eroded from below over about
+//! 5.5 mm (7.5 mm at 2.5 mm). The full run
 //! adds rows at beta `BETA_RESOLVED` and without shifting to show both
 //! effects; the threshold binds on the seed's beta with the default shifting.
 //!
