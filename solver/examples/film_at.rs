@@ -28,7 +28,10 @@ fn main() {
     match pool.install(|| pz::flowing_with(l0, beta, pz::PLUG_FRACTION, shifting)) {
         Ok(row) => match serde_json::to_string_pretty(&row) {
             Ok(s) => println!("{s}"),
-            Err(e) => eprintln!("json: {e}"),
+            Err(e) => {
+                eprintln!("json: {e}");
+                std::process::exit(1);
+            }
         },
         Err(e) => {
             eprintln!("film at {l0} m: {e}");

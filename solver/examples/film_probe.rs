@@ -13,18 +13,32 @@ use std::collections::HashMap;
 use concrete_mps::validate::poiseuille as pz;
 use concrete_mps::Simulation;
 
-/// Sum, sum of squares and count of one particle's shear rate, and its last height.
+/// Sum, sum of squares and count of one particle's shear rate, and the row
+/// of [`pz::middle_rows`] it was last in.
 #[derive(Default)]
 struct Track {
     sum: f64,
     sum_sq: f64,
     n: usize,
-    y: f64,
+    row: usize,
 }
 
-fn sorted(mut v: Vec<f64>) -> Vec<f64> {
+/// "n=.. median .. p10 .. p90 .." of a row's values (not empty).
+fn spread(mut v: Vec<f64>) -> String {
     v.sort_by(|a, b| a.total_cmp(b));
-    v
+    let n = v.len();
+    format!(
+        "n={n} median {:.3} p10 {:.3} p90 {:.3}",
+        v[n / 2],
+        v[n / 10],
+        v[9 * n / 10]
+    )
+}
+
+/// Median of the values (not empty).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
 }
 
 fn main() {
@@ -43,7 +57,6 @@ fn main() {
         sc.solver.particle_shifting = c;
     }
     let window = std::env::var_os("PWINDOW").is_some();
-    let (x1, x2) = (pz::LAYER_LENGTH / 3.0, 2.0 * pz::LAYER_LENGTH / 3.0);
     let mut tracks: HashMap<u32, Track> = HashMap::new();
     let mut window_steps = 0usize;
     let mut sim = Simulation::from_scene(&sc).unwrap();
@@ -51,13 +64,13 @@ fn main() {
         sim.step().unwrap();
         if window && sim.time() > pz::END_TIME - 0.1 {
             window_steps += 1;
-            for p in sim.fluid_particles() {
-                if p.position[0] >= x1 && p.position[0] <= x2 {
+            for (row, particles) in pz::middle_rows(&sim, l0).iter().enumerate() {
+                for p in particles {
                     let t = tracks.entry(p.id).or_default();
                     t.sum += p.shear_rate;
                     t.sum_sq += p.shear_rate * p.shear_rate;
                     t.n += 1;
-                    t.y = p.position[1];
+                    t.row = row;
                 }
             }
         }
@@ -85,44 +98,31 @@ fn main() {
         for t in tracks.values().filter(|t| 2 * t.n >= window_steps) {
             let mean = t.sum / t.n as f64;
             let sd = (t.sum_sq / t.n as f64 - mean * mean).max(0.0).sqrt();
-            let k = (t.y / l0).floor();
-            if k >= 0.0 && (k as usize) < rows.len() {
-                rows[k as usize].push((mean, sd));
-            }
+            rows[t.row].push((mean, sd));
         }
         println!("{window_steps} steps in the last 0.1 s, pi_c {pi_c:.4} 1/s");
         for (k, r) in rows.iter().enumerate().rev().filter(|(_, r)| !r.is_empty()) {
             let s = pz::HALF_WIDTH - (k as f64 + 0.5) * l0;
-            let m = sorted(r.iter().map(|v| v.0).collect());
-            let sd = sorted(r.iter().map(|v| v.1).collect());
             println!(
-                "s={:.4} n={} time-mean gdot median {:.3} p10 {:.3} p90 {:.3} exact {:.3} | sd in time median {:.3}",
-                s,
-                m.len(),
-                m[m.len() / 2],
-                m[m.len() / 10],
-                m[9 * m.len() / 10],
+                "s={s:.4} time-mean gdot {} exact {:.3} | sd in time median {:.3}",
+                spread(r.iter().map(|v| v.0).collect()),
                 exact(s),
-                sd[sd.len() / 2]
+                median(r.iter().map(|v| v.1).collect())
             );
         }
         return;
     }
-    for (k, r) in particles.iter().enumerate().rev() {
-        if r.is_empty() {
-            continue;
-        }
-        let v = sorted(r.iter().map(|p| p.shear_rate).collect());
+    for (k, r) in particles
+        .iter()
+        .enumerate()
+        .rev()
+        .filter(|(_, r)| !r.is_empty())
+    {
         let s = pz::HALF_WIDTH - (k as f64 + 0.5) * l0;
         println!(
-            "s={:.4} n={} gdot median {:.3} p10 {:.3} p90 {:.3} exact {:.3} pi_c {:.3}",
-            s,
-            v.len(),
-            v[v.len() / 2],
-            v[v.len() / 10],
-            v[9 * v.len() / 10],
-            exact(s),
-            pi_c
+            "s={s:.4} gdot {} exact {:.3} pi_c {pi_c:.3}",
+            spread(r.iter().map(|p| p.shear_rate).collect()),
+            exact(s)
         );
     }
 }

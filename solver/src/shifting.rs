@@ -14,11 +14,11 @@
 //! Unyielded particles (the seed's flag `gdot < pi_c`, only where the material
 //! has a yield stress) do not shift: a plug moves as a rigid body and its
 //! lattice does not deform, while `|u| dt` is not Galilean invariant and would
-//! move a moving plug's particles against each other, shear it and yield it. Measured (`validate
-//! bingham-poiseuille`, the inclined film, plug theory 15 mm): at 2.5 mm and
-//! beta 0.2 the plug from the profile is 13.3 mm with this rule, 2.3 mm
-//! with every particle shifting, 15.9 mm without shifting; a free-falling
-//! block keeps its shape to round-off
+//! move a moving plug's particles against each other, shear it and yield it.
+//! Measured (`validate bingham-poiseuille`, the inclined film, plug theory
+//! 15 mm): at 2.5 mm and beta 0.2 the plug from the profile is 13.3 mm with
+//! this rule, 2.3 mm with every particle shifting, 15.9 mm without shifting;
+//! a free-falling block keeps its shape to round-off
 //! (`physics::a_falling_unyielded_block_keeps_its_shape`; 0.25 l0 of
 //! distortion in 0.15 s without the rule). Water never has the flag, so its
 //! results do not change.

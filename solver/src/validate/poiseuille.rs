@@ -27,8 +27,9 @@
 //! 2.5 / 2.7 % at 10 / 5 / 2.5 mm, as if it did not converge; against its own
 //! thickness it reads 3.4 / 2.2 / 1.3 %, while the default shifting's 4.8 /
 //! 2.3 / 3.0 % become 4.8 / 3.0 / 4.1 %: its plug runs 5 % fast on a layer
-//! that should run 1.5 % slow, and the old measure let the two cancel. Plug: the depth
-//! below the surface at which the shear rate of that mean profile first exceeds
+//! that should run 1.5 % slow, and the old measure let the two cancel.
+//! Plug: the depth below the surface at which the shear rate of that mean
+//! profile first exceeds
 //! the bi-viscous threshold `pi_c` (linear between row interfaces), against `y0`,
 //! in spacings; the thickness of the rows whose particles are mostly unyielded
 //! (the seed's per-particle flag) is reported beside it. Both find the plug
@@ -63,9 +64,9 @@
 //! against the initial H) and the plug is gone (the shifting of the yielded
 //! rows stirs the plug, below); without shifting the error is 1.74 % (3.17 %)
 //! and the unyielded rows are 10 mm thick, eroded from below over about
-//! 5.5 mm (7.5 mm at 2.5 mm). The full run
-//! adds rows at beta `BETA_RESOLVED` and without shifting to show both
-//! effects; the threshold binds on the seed's beta with the default shifting.
+//! 5.5 mm (7.5 mm at 2.5 mm). The full run adds rows at beta `BETA_RESOLVED`
+//! and without shifting to show both effects; the threshold binds on the
+//! seed's beta with the default shifting.
 //!
 //! Particle shifting was the second cause, and at fine spacings the larger: it
 //! moved a plug by `C |u| dt` per step although the plug does not deform
@@ -215,10 +216,15 @@ struct Profile {
 /// The fluid particles of the middle third of the layer, binned in rows of one
 /// spacing above the floor (row 0 on the floor, the last under the surface).
 pub fn middle_rows(sim: &Simulation, l0: f64) -> Vec<Vec<ParticleState>> {
+    rows_of(sim.fluid_particles(), l0)
+}
+
+/// [`middle_rows`] of an already read particle list.
+fn rows_of(particles: Vec<ParticleState>, l0: f64) -> Vec<Vec<ParticleState>> {
     let (x1, x2) = (LAYER_LENGTH / 3.0, 2.0 * LAYER_LENGTH / 3.0);
     let bins = ((HALF_WIDTH / l0).round() as usize).max(1);
     let mut rows = vec![Vec::new(); bins];
-    for p in sim.fluid_particles() {
+    for p in particles {
         if p.position[0] < x1 || p.position[0] > x2 {
             continue;
         }
@@ -256,21 +262,28 @@ fn row_means(rows: &[Vec<ParticleState>], f: impl Fn(&ParticleState) -> f64) -> 
 /// does thin while it flows (the module doc), and the analytic profile of the
 /// thinner layer is the one it must match.
 pub fn middle_thickness(sim: &Simulation, l0: f64) -> f64 {
+    thickness_of(&sim.fluid_particles(), l0)
+}
+
+/// [`middle_thickness`] of an already read particle list.
+fn thickness_of(particles: &[ParticleState], l0: f64) -> f64 {
     let x1 = LAYER_LENGTH / 3.0;
     let columns = ((LAYER_LENGTH / 3.0 / l0).round()).max(1.0);
     let x2 = x1 + columns * l0;
-    let count = sim
-        .fluid_particles()
+    let count = particles
         .iter()
         .filter(|p| (x1..x2).contains(&p.position[0]))
         .count();
     count as f64 * l0 / columns
 }
 
+/// The profile and thickness of the middle third, from one read of the particles.
 fn middle_profile(sim: &Simulation, l0: f64) -> Profile {
-    let rows = middle_rows(sim, l0);
+    let particles = sim.fluid_particles();
+    let thickness = thickness_of(&particles, l0);
+    let rows = rows_of(particles, l0);
     Profile {
-        thickness: middle_thickness(sim, l0),
+        thickness,
         speed: row_speeds(&rows),
         unyielded: row_means(&rows, |p| if p.unyielded { 1.0 } else { 0.0 }),
     }
@@ -456,9 +469,9 @@ pub fn resting(l0: f64, beta: f64) -> Result<Row, String> {
     let mut peak: f64 = 0.0;
     let (mut row, _) = run_film(l0, tau, beta, None, "bingham below yield", |sim| {
         if sim.time() >= 0.2 {
-            let p = middle_profile(sim, l0);
+            // every step: the row speeds only, not the whole profile
             peak = peak.max(
-                p.speed
+                row_speeds(&middle_rows(sim, l0))
                     .iter()
                     .copied()
                     .filter(|u| u.is_finite())

@@ -34,11 +34,10 @@
 //! 0.860 m at 5 / 10 / 20 / 30 / 60 / 120 / 300 s (2.5 mm cells, ninth
 //! session; a numpy prototype on 5 mm cells gave the same within 5 mm, and
 //! 0.820 m at 20 s when handed the deposit at 5 s instead), against 0.859 m
-//! at arrest. So at 20 s
-//! the exact Bingham model is still about 4 % short, and a run that followed
-//! it exactly would show a 4 % `error`. Its late motion is a yielded layer
-//! only `Y` = 3-4 mm thick under a pseudo-plug (at 30 s), thinner than the
-//! spacings run here. Each row therefore also reports
+//! at arrest. So at 20 s the exact Bingham model is still about 4 % short,
+//! and a run that followed it exactly would show a 4 % `error`. Its late
+//! motion is a yielded layer only `Y` = 3-4 mm thick under a pseudo-plug (at
+//! 30 s), thinner than the spacings run here. Each row therefore also reports
 //! `run_out_lubrication_m`, where that model (started from the row's own
 //! deposit at [`LUBRICATION_START`], scaled to the released area) is at the
 //! row's end time, and `error_vs_lubrication`, the run-out's distance from it.
