@@ -6,9 +6,9 @@
 //! the fluid's initial extent (BAND m wide; 0 = one band for all).
 //!
 //! `rest_noise SCENE END [BAND]`, SCENE a built-in name or a TOML path, e.g.
-//! `rest_noise hydrostatic 3` or, with a 1.44 m wide copy of the tank,
-//! `rest_noise wide.toml 3 0.06`. The eleventh session's figures (BENCH.md)
-//! came from this driver's equivalent on `particles.csv`.
+//! `rest_noise hydrostatic 3` or, in the 1.44 m wide tank,
+//! `rest_noise examples/scenes/hard/hydrostatic-wide.toml 3 0.06`. The table
+//! of docs/BENCH.md's eleventh session comes from this driver.
 use concrete_mps::{Scene, Simulation};
 
 fn main() {
