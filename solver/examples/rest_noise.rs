@@ -33,14 +33,12 @@ fn run(name: &str, end: f64, band: f64) -> Result<(), String> {
     scene.time.end_time = end;
     let l0 = scene.particle_spacing;
     let mut sim = Simulation::from_scene(&scene).map_err(|e| e.to_string())?;
-    let xs: Vec<f64> = sim
+    let (x_lo, x_hi) = sim
         .fluid_particles()
         .iter()
-        .map(|p| p.position[0])
-        .collect();
-    let (x_lo, x_hi) = xs
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        .fold((f64::MAX, f64::MIN), |(a, b), p| {
+            (a.min(p.position[0]), b.max(p.position[0]))
+        });
     let (mut vmax, mut ke_sum, mut ke_n) = (0.0f64, 0.0, 0usize);
     while sim.time() < end - 1e-9 {
         sim.step().map_err(|e| e.to_string())?;

@@ -10,9 +10,12 @@
 //! surface particles shift along the surface: water at rest has 16-22 % less
 //! kinetic energy (12 mm tank after 1 s 0.054 against 0.069 J, max 0.25
 //! against 0.29 m/s over 3 s; the 1.44 m tank 0.249 against 0.297 J), the
-//! dam-break front runs 0.5-1.2 points further ahead of Martin & Moyce
-//! (docs/BENCH.md). Not done here: it changes every
-//! free-surface result, so it needs the full re-validation.
+//! dam-break front runs 0.5-1.2 points further ahead of Martin & Moyce, and
+//! the seed-beta film at 2.5 mm reads 4.26 % against 4.06 %, its plug 0.2
+//! against 2.6 mm (docs/BENCH.md). Not done here: it changes every
+//! free-surface result, so it needs the full re-validation. Nor is the
+//! projection replaced by a plain zero: the round-off it leaves is part of
+//! the validated bits (the dam-break fingerprint changes without it).
 //!
 //! `dr_i = C alpha_i sum_j (rbar_i / r_ij)^2 (x_i - x_j) / r_ij`, the sum over
 //! the neighbours within `re_n`, `rbar_i` their mean distance (Xu et al. 2009),
