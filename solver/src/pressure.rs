@@ -7,6 +7,18 @@
 //! Dirichlet `p = 0` at the free surface (`n* < beta_s n0`). Negative pressures
 //! are clipped. The gradient uses the neighbourhood minimum `p_hat` for
 //! stability (Koshizuka & Oka 1996, eq. 11).
+//!
+//! The Dirichlet test is a switch: a row whose n* crosses beta_s loses or
+//! gains its pressure in one step, and the particles beside it are kicked
+//! by about `g dt`. Wall rows take the same test, so under a settling
+//! Bingham deposit the floor's top wall row, whose fluid half is disordered,
+//! sits at n* = 0.970 n0 and flips every few steps (docs/BENCH.md, twelfth
+//! session). The opt-in `solver.surface_ramp` (`PpeParams::surface_ramp`)
+//! replaces the switch by a ramp: a row with `beta_s <= n*/n0 < ramp` has its
+//! diagonal divided by `1 - s`, `s = (ramp - n*/n0) / (ramp - beta_s)` (at
+//! most [`RAMP_MAX`]), so its pressure falls continuously to zero as n*
+//! approaches beta_s. A larger diagonal keeps the matrix symmetric positive
+//! definite.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -37,6 +49,22 @@ pub fn number_density<const D: usize>(
     });
 }
 
+/// Largest `s` of the surface ramp: the diagonal of a row just above beta_s is
+/// at most 1000 times its own, so its pressure is within 1e-3 of the
+/// Dirichlet row's zero it turns into below beta_s.
+pub const RAMP_MAX: f64 = 0.999;
+
+/// The ramp's factor on a row's diagonal (module doc): 1 outside the ramp,
+/// `1 / (1 - s)` inside, for `q = n*/n0`, threshold `lo`, ramp top `hi`.
+#[inline]
+pub fn ramp_factor(q: f64, lo: f64, hi: f64) -> f64 {
+    if q >= hi {
+        1.0
+    } else {
+        1.0 / (1.0 - ((hi - q) / (hi - lo)).clamp(0.0, RAMP_MAX))
+    }
+}
+
 /// Settings of one PPE solve.
 pub struct PpeParams {
     pub density: f64,
@@ -48,6 +76,9 @@ pub struct PpeParams {
     pub alpha: f64,
     pub source: PpeSource,
     pub surface_threshold: f64,
+    /// `solver.surface_ramp`: n*/n0 where the ramp into the Dirichlet
+    /// condition starts (module doc); None switches at the threshold.
+    pub surface_ramp: Option<f64>,
     pub tol: f64,
     pub max_iter: usize,
 }
@@ -118,7 +149,10 @@ pub fn solve<const D: usize>(
                 entries.push(((j - first) as u32, -v));
             }
         }
-        diag
+        match prm.surface_ramp {
+            Some(hi) => diag * ramp_factor(n_star[r] / n0, prm.surface_threshold, hi),
+            None => diag,
+        }
     });
     b.resize(rows, 0.0);
     par::fill(b, |r| {
@@ -222,4 +256,132 @@ pub fn gradient<const D: usize>(
         }
         g
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    const L0: f64 = 0.01;
+    const N: usize = 11;
+
+    /// A square block of `N x N` fluid particles at spacing l0 that converges
+    /// on its centre (`u* = -(x - centre)`, so the divergence source makes
+    /// every interior pressure positive), with a brute-force neighbour list.
+    fn converging_block() -> (Particles<2>, NeighborList, Vec<Vector2<f64>>) {
+        let mut p = Particles::<2>::empty();
+        let c = (N - 1) as f64 * L0 / 2.0;
+        for k in 0..N * N {
+            let x = Vector2::new((k % N) as f64 * L0, (k / N) as f64 * L0);
+            p.push_fluid(x, Vector2::zeros());
+        }
+        let mut offsets = vec![0u32];
+        let mut index = Vec::new();
+        for i in 0..p.len() {
+            for j in 0..p.len() {
+                if i != j && (p.pos[i] - p.pos[j]).norm() < 3.1 * L0 {
+                    index.push(j as u32);
+                }
+            }
+            offsets.push(index.len() as u32);
+        }
+        let nbr = NeighborList {
+            first: 0,
+            offsets,
+            index,
+            cutoff: 3.1 * L0,
+        };
+        let u: Vec<_> = p.pos.iter().map(|x| -(x - Vector2::new(c, c))).collect();
+        (p, nbr, u)
+    }
+
+    /// Pressure of the centre particle with its n* set to `q n0`.
+    fn centre_pressure(q: f64, ramp: Option<f64>) -> f64 {
+        let k = Kernel::new(2, L0, 2.1, 3.1);
+        let (mut p, nbr, u) = converging_block();
+        let x = p.pos.clone();
+        let mut n_star = Vec::new();
+        number_density(&k, &p, &nbr, &x, &mut n_star);
+        let centre = (N / 2) * N + N / 2;
+        n_star[centre] = q * k.n0_n;
+        let prm = PpeParams {
+            density: 1000.0,
+            dt: 1e-3,
+            dt_ref: 1e-3,
+            gamma: 0.0,
+            alpha: 0.0,
+            source: PpeSource::Mixed,
+            surface_threshold: 0.97,
+            surface_ramp: ramp,
+            tol: 1e-12,
+            max_iter: 1000,
+        };
+        let mut surface = Vec::new();
+        let mut sys = System::with_incomplete_cholesky();
+        let stats = solve(
+            &k,
+            &mut p,
+            &nbr,
+            &nbr,
+            &x,
+            &u,
+            &n_star,
+            &mut surface,
+            &prm,
+            &mut sys,
+        );
+        assert!(stats.converged, "{stats:?}");
+        assert_eq!(surface[centre], q < 0.97);
+        p.pressure[centre]
+    }
+
+    #[test]
+    fn the_ramp_factor_rises_from_one_to_its_cap() {
+        assert_eq!(ramp_factor(0.99, 0.97, 0.99), 1.0);
+        assert_eq!(ramp_factor(1.2, 0.97, 0.99), 1.0);
+        assert!((ramp_factor(0.98, 0.97, 0.99) - 2.0).abs() < 1e-12);
+        assert!((ramp_factor(0.97, 0.97, 0.99) - 1.0 / (1.0 - RAMP_MAX)).abs() < 1e-9);
+        let mut last = 1.0;
+        for k in 0..=200 {
+            let f = ramp_factor(0.99 - 0.02 * k as f64 / 200.0, 0.97, 0.99);
+            assert!(f >= last, "not monotone at step {k}: {f} < {last}");
+            last = f;
+        }
+    }
+
+    /// Without the ramp a row's pressure drops from its full value to zero
+    /// when its n* crosses the threshold (the kick of the module doc); with
+    /// it the pressure falls continuously and is already near zero just above
+    /// the threshold, and a row above the ramp is untouched.
+    #[test]
+    fn the_surface_ramp_takes_a_row_to_zero_pressure_continuously() {
+        let full = centre_pressure(1.0, None);
+        assert!(full > 1.0, "centre pressure {full} Pa");
+        // the switch: the same pressure just above the threshold, 0 below
+        let above = centre_pressure(0.9701, None);
+        assert!((above - full).abs() < 1e-9 * full, "{above} against {full}");
+        assert_eq!(centre_pressure(0.9699, None), 0.0);
+        // the ramp (which also softens the block's outer rows, so compare
+        // with the ramped block's own centre at n* = n0)
+        let full_r = centre_pressure(1.0, Some(0.99));
+        assert!(
+            (full_r - full).abs() < 0.05 * full,
+            "{full_r} against {full}"
+        );
+        assert_eq!(centre_pressure(0.995, Some(0.99)), full_r);
+        let p98 = centre_pressure(0.98, Some(0.99));
+        let p975 = centre_pressure(0.975, Some(0.99));
+        let p9701 = centre_pressure(0.9701, Some(0.99));
+        assert!(
+            p98 < 0.9 * full_r && p98 > 0.2 * full_r,
+            "{p98} of {full_r}"
+        );
+        assert!(p975 < p98 && p9701 < p975, "{p98} {p975} {p9701}");
+        assert!(
+            p9701 < 1e-2 * full_r,
+            "{p9701} of {full_r} just above the threshold"
+        );
+        assert_eq!(centre_pressure(0.9699, Some(0.99)), 0.0);
+    }
 }

@@ -753,6 +753,7 @@ impl<const D: usize> Solver<D> {
             alpha: self.spec.compressibility,
             source: self.spec.ppe_source,
             surface_threshold: self.surface_threshold,
+            surface_ramp: self.spec.surface_ramp,
             tol: self.spec.ppe_tolerance,
             max_iter: 5000,
         };

@@ -57,6 +57,14 @@ fn quick_bench_report_has_keys_and_positive_numbers() {
     assert!(r["memory_bytes_per_particle"].is_number() || r["memory_bytes_per_particle"].is_null());
     let md = concrete_mps::cli::bench::markdown(&r);
     assert!(md.contains("particle-steps/s"));
+    // timings are comparable only on the same CPU: the report names it
+    // where /proc/cpuinfo tells it (Linux, as on this project's machines)
+    if let Some(model) = concrete_mps::cli::validate::cpu_model() {
+        assert_eq!(r["cpu_model"].as_str(), Some(model.as_str()));
+        assert!(md.contains(&format!("Machine: {model}, ")), "{md}");
+    } else {
+        assert!(r["cpu_model"].is_null());
+    }
 }
 
 #[test]

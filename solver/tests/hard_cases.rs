@@ -75,6 +75,27 @@ fn very_high_yield_stress_lflow_barely_moves() {
     assert!(v1000 < 0.5, "1000 Pa still moves at {v1000} m/s after 1 s");
 }
 
+/// The opt-in surface ramp (`solver.surface_ramp`) on the L-flow column: the
+/// invariants hold with it, and it reaches the PPE (the run differs from the
+/// switch's; a ramp that were parsed but not passed on would give the same
+/// bits). Whether it removes the late kicks takes 20 s of simulated time to
+/// see (docs/BENCH.md, twelfth session: 70 kicks without, 0 with, in 10-30 s),
+/// too long for a test.
+#[test]
+fn surface_ramp_keeps_the_invariants_and_reaches_the_ppe() {
+    let mut bits = Vec::new();
+    for ramp in [None, Some(0.99)] {
+        let mut s = lflow(1.0 / 60.0);
+        s.solver.surface_ramp = ramp;
+        s.validate().unwrap();
+        let mut sim = Simulation::from_scene(&s).unwrap();
+        let mut c = Checker::new(&format!("lflow surface_ramp {ramp:?}"), &sim);
+        run_checked(&mut sim, &mut c, 0.5, 25);
+        bits.push(all_bits(&sim));
+    }
+    assert_ne!(bits[0], bits[1], "the ramp changed nothing");
+}
+
 /// The built-in dam break at l0 = a/8 with water viscosity and `density`, its
 /// side walls raised from 0.5 m to 1.2 m. The built-in tank is open at
 /// 0.5 m: a droplet thrown back from the run-up at the far wall (about

@@ -260,3 +260,29 @@ fn particle_shifting_out_of_range_names_its_field() {
         concrete_mps::scene::DEFAULT_PARTICLE_SHIFTING
     );
 }
+
+#[test]
+fn surface_ramp_outside_its_range_names_its_field() {
+    let with = |solver: &str| {
+        let text = format!("{}\n[solver]\n{solver}\n", builtin_text("lflow").unwrap());
+        Scene::from_toml_str(&text)
+    };
+    // at or below the threshold in force (0.97 in 2D, or the scene's), above 1, not finite
+    for bad in [
+        "surface_ramp = 0.97",
+        "surface_ramp = 0.5",
+        "surface_ramp = 1.01",
+        "surface_ramp = nan",
+        "surface_threshold = 0.95\nsurface_ramp = 0.94",
+    ] {
+        let err = with(bad).expect_err(bad);
+        let msg = err.to_string();
+        assert_eq!(field_of(err), "solver.surface_ramp", "{bad}: {msg}");
+    }
+    let ok = with("surface_threshold = 0.95\nsurface_ramp = 0.96").unwrap();
+    assert_eq!(ok.solver.surface_ramp, Some(0.96));
+    // off unless asked for, and left out of a written scene when off
+    let default = Scene::from_toml_str(builtin_text("lflow").unwrap()).unwrap();
+    assert_eq!(default.solver.surface_ramp, None);
+    assert!(!default.to_toml().contains("surface_ramp"));
+}

@@ -456,6 +456,7 @@ pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
             .map(|d| d.as_secs())
             .unwrap_or(0),
         "cpus": cpus,
+        "cpu_model": super::validate::cpu_model(),
         "loadavg_start": load_start,
         "loadavg_end": loadavg(),
         "total_wall_s": started.elapsed().as_secs_f64(),
@@ -495,8 +496,11 @@ pub fn markdown(r: &Value) -> String {
     let mut s = String::new();
     s.push_str("### Scaling: 2D dam break, spacing scaled\n\n");
     s.push_str(&format!(
-        "{} warm-up steps (untimed), then {} timed steps per case. Particles = fluid + wall + dummy.\n\n",
-        r["warmup_steps"], r["steps"]
+        "Machine: {}, {} cores available. {} warm-up steps (untimed), then {} timed steps per case. Particles = fluid + wall + dummy.\n\n",
+        r["cpu_model"].as_str().unwrap_or("unknown CPU"),
+        r["cpus"],
+        r["warmup_steps"],
+        r["steps"]
     ));
     s.push_str("| particles (fluid + wall) | threads | time/step (ms) | CPU/step (ms) | particle-steps/s | per thread | PPE it./step | visc. it./step | neighbours | viscosity | PPE asm+solve | rest | load 1 min |\n");
     s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");

@@ -385,6 +385,18 @@ pub struct SolverSpec {
     /// Free-surface threshold beta_s (n* < beta_s n0). Default 0.97 (2D), 0.98 (3D).
     #[serde(default)]
     pub surface_threshold: Option<f64>,
+    /// Ramp into the free-surface condition (opt-in; absent = off, the
+    /// default): a PPE row with `beta_s n0 <= n* < surface_ramp n0` is pulled
+    /// toward `p = 0` continuously instead of switching at beta_s (its
+    /// diagonal over `1 - s`, s rising linearly from 0 at `surface_ramp` to 1
+    /// at beta_s; `pressure::solve`). The switch kicks the particles beside a
+    /// row that crosses beta_s by about `g dt` per crossing, and a settling
+    /// Bingham deposit's base rows cross it every few steps (docs/BENCH.md,
+    /// twelfth session): with 0.99 `lflow` runs from 10 to 30 s without one
+    /// kick (70 with the switch), but the dam break's front error at 7.3 mm is
+    /// 15.1 % against 14.2 %. Must lie in (beta_s, 1].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface_ramp: Option<f64>,
     /// Relative residual of the PPE Krylov solve.
     #[serde(default = "default_tol")]
     pub ppe_tolerance: f64,
@@ -488,6 +500,7 @@ impl Default for SolverSpec {
             gamma: default_gamma(),
             compressibility: default_alpha(),
             surface_threshold: None,
+            surface_ramp: None,
             ppe_tolerance: default_tol(),
             viscosity_tolerance: default_tol(),
             wall_layers: default_wall_layers(),

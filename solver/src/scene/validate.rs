@@ -327,6 +327,16 @@ pub(super) fn validate(s: &Scene) -> R {
     if let Some(b) = v.surface_threshold {
         in_range("solver.surface_threshold", b, 0.1, 1.0)?;
     }
+    if let Some(hi) = v.surface_ramp {
+        let lo = s.surface_threshold();
+        in_range("solver.surface_ramp", hi, lo, 1.0)?;
+        if hi <= lo {
+            return Err(SceneError::invalid(
+                "solver.surface_ramp",
+                format!("must exceed the surface threshold {lo}, got {hi}"),
+            ));
+        }
+    }
     in_range("solver.ppe_tolerance", v.ppe_tolerance, 1e-14, 0.1)?;
     in_range("solver.particle_shifting", v.particle_shifting, 0.0, 10.0)?;
     in_range(
