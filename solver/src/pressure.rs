@@ -50,15 +50,17 @@ pub fn number_density<const D: usize>(
 }
 
 /// Largest `s` of the surface ramp: the diagonal of a row just above beta_s is
-/// at most 1000 times its own, so its pressure is within 1e-3 of the
-/// Dirichlet row's zero it turns into below beta_s.
+/// at most 1000 times its own, so the row carries about a thousandth of the
+/// pressure it would without the ramp, next to the zero of the Dirichlet row
+/// it turns into below beta_s.
 pub const RAMP_MAX: f64 = 0.999;
 
 /// The ramp's factor on a row's diagonal (module doc): 1 outside the ramp,
-/// `1 / (1 - s)` inside, for `q = n*/n0`, threshold `lo`, ramp top `hi`.
+/// `1 / (1 - s)` inside, for `q = n*/n0`, threshold `lo`, ramp top `hi`; 1
+/// everywhere for an empty ramp (`hi <= lo`, which scene validation refuses).
 #[inline]
 pub fn ramp_factor(q: f64, lo: f64, hi: f64) -> f64 {
-    if q >= hi {
+    if q >= hi || hi <= lo {
         1.0
     } else {
         1.0 / (1.0 - ((hi - q) / (hi - lo)).clamp(0.0, RAMP_MAX))
@@ -342,6 +344,9 @@ mod tests {
         assert_eq!(ramp_factor(1.2, 0.97, 0.99), 1.0);
         assert!((ramp_factor(0.98, 0.97, 0.99) - 2.0).abs() < 1e-12);
         assert!((ramp_factor(0.97, 0.97, 0.99) - 1.0 / (1.0 - RAMP_MAX)).abs() < 1e-9);
+        // an empty ramp (hi <= lo) changes nothing instead of dividing by zero
+        assert_eq!(ramp_factor(0.9, 0.97, 0.97), 1.0);
+        assert_eq!(ramp_factor(0.9, 0.97, 0.96), 1.0);
         let mut last = 1.0;
         for k in 0..=200 {
             let f = ramp_factor(0.99 - 0.02 * k as f64 / 200.0, 0.97, 0.99);
