@@ -138,7 +138,7 @@ fn write(p: &Path, text: &str) -> Result<(), String> {
 
 /// The CPU's model name (the first `model name` of /proc/cpuinfo; None where
 /// unreadable). Wall times are comparable only on the same model: the same
-/// binary ran `concrete-mps bench` 1.5x slower on an AMD EPYC host than on the
+/// binary ran `concrete-mps bench` 1.6x slower on an AMD EPYC host than on the
 /// Intel Xeon host of earlier sessions (docs/BENCH.md, twelfth session).
 pub fn cpu_model() -> Option<String> {
     std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|t| {
