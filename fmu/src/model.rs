@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use concrete_mps::limits::{self, Range};
 use concrete_mps::{Scene, SimError, Simulation};
 
 use crate::fmi2::{
@@ -47,6 +48,7 @@ const fn input(
         variability: Variability::Continuous,
         start: Some(Start::Real(start)),
         unit: Some(unit),
+        bounds: None,
         description,
     }
 }
@@ -68,6 +70,7 @@ const fn param(
         variability,
         start: Some(start),
         unit,
+        bounds: None,
         description,
     }
 }
@@ -91,8 +94,15 @@ const fn output(
         },
         start: None,
         unit,
+        bounds: None,
         description,
     }
+}
+
+/// `v` with the inclusive bounds of a solver range ([`concrete_mps::limits`]).
+const fn bounded(mut v: Variable, range: Range) -> Variable {
+    v.bounds = Some((range.min, range.max));
+    v
 }
 
 /// The variable table.
@@ -104,23 +114,35 @@ pub static VARIABLES: &[Variable] = &[
         "m3/s",
         "Volumetric pour rate at the scene's inlet (in a 2D scene spread over its out-of-plane width); must be 0 for a scene without inlet",
     ),
-    input("yield_stress", VR_YIELD_STRESS, 125.0, "Pa", "Bingham yield stress; may change between steps"),
-    input(
-        "plastic_viscosity",
-        VR_PLASTIC_VISCOSITY,
-        50.0,
-        "Pa.s",
-        "Bingham plastic viscosity (> 0); may change between steps",
+    bounded(
+        input("yield_stress", VR_YIELD_STRESS, 125.0, "Pa", "Bingham yield stress; may change between steps"),
+        limits::YIELD_STRESS,
     ),
-    param("density", VR_DENSITY, VarType::Real, Variability::Tunable, Start::Real(2300.0), Some("kg/m3"), "Density of the concrete"),
-    param(
-        "beta",
-        VR_BETA,
-        VarType::Real,
-        Variability::Tunable,
-        Start::Real(0.02),
-        None,
-        "Bi-viscosity factor: critical shear rate = beta * yield_stress / plastic_viscosity, 0 < beta <= 1",
+    bounded(
+        input(
+            "plastic_viscosity",
+            VR_PLASTIC_VISCOSITY,
+            50.0,
+            "Pa.s",
+            "Bingham plastic viscosity (> 0); may change between steps",
+        ),
+        limits::PLASTIC_VISCOSITY,
+    ),
+    bounded(
+        param("density", VR_DENSITY, VarType::Real, Variability::Tunable, Start::Real(2300.0), Some("kg/m3"), "Density of the concrete"),
+        limits::DENSITY,
+    ),
+    bounded(
+        param(
+            "beta",
+            VR_BETA,
+            VarType::Real,
+            Variability::Tunable,
+            Start::Real(0.02),
+            None,
+            "Bi-viscosity factor: critical shear rate = beta * yield_stress / plastic_viscosity, 1e-9 <= beta <= 1",
+        ),
+        limits::BETA,
     ),
     param(
         "particle_spacing",
@@ -308,21 +330,23 @@ impl Values {
     }
 }
 
-/// Check a Real input or parameter value; the message names the variable and the reason.
+/// Check a Real input or parameter value; the message names the variable and
+/// the reason. The material values use the solver's ranges
+/// ([`concrete_mps::limits`]), the same the scene file and the node use.
 pub fn check_real(name: &str, v: f64) -> Result<(), String> {
+    let shown = concrete_mps::limits::number(v);
     if !v.is_finite() {
-        return Err(format!("`{name}` = {v}: must be a finite number"));
+        return Err(format!("`{name}` = {shown}: must be a finite number"));
+    }
+    if let Some(range) = concrete_mps::limits::range(name) {
+        return range.check(v).map_err(|why| format!("`{name}`: {why}"));
     }
     let why = match name {
         "pour_rate" if v < 0.0 => "must be >= 0 m3/s (a pour cannot remove concrete)",
-        "yield_stress" if v < 0.0 => "must be >= 0 Pa",
-        "plastic_viscosity" if v <= 0.0 => "must be > 0 Pa.s",
-        "density" if v <= 0.0 => "must be > 0 kg/m3",
-        "beta" if !(v > 0.0 && v <= 1.0) => "must lie in (0, 1]",
         "particle_spacing" if v < 0.0 => "must be > 0 m, or 0 for the scene's own",
         _ => return Ok(()),
     };
-    Err(format!("`{name}` = {v}: {why}"))
+    Err(format!("`{name}` = {shown}: {why}"))
 }
 
 fn sim_err(e: SimError) -> String {

@@ -152,7 +152,11 @@ fn bad_values_name_the_variable() {
         ("plastic_viscosity", 0.0),
         ("plastic_viscosity", f64::INFINITY),
         ("density", -2300.0),
+        ("density", 1e300),
+        ("plastic_viscosity", 1e300),
+        ("yield_stress", 1e300),
         ("beta", 0.0),
+        ("beta", 1e-300),
         ("beta", 1.5),
         ("particle_spacing", -0.01),
     ] {
@@ -164,8 +168,34 @@ fn bad_values_name_the_variable() {
         ("yield_stress", 0.0),
         ("beta", 1.0),
         ("particle_spacing", 0.0),
+        ("density", 1e5),
+        ("plastic_viscosity", 1e-3),
     ] {
         assert!(check_real(name, v).is_ok(), "{name} = {v}");
+    }
+    assert_eq!(
+        check_real("density", 1e300).unwrap_err(),
+        "`density`: must lie in [0.01, 1e5] kg/m3, got 1e300"
+    );
+}
+
+/// modelDescription.xml gives the material inputs the solver's ranges, so an
+/// importer can show and enforce them before the FMU refuses a value.
+#[test]
+fn material_variables_carry_the_solver_ranges() {
+    let xml = crate::model_description();
+    for (name, range) in [
+        ("yield_stress", concrete_mps::limits::YIELD_STRESS),
+        ("plastic_viscosity", concrete_mps::limits::PLASTIC_VISCOSITY),
+        ("density", concrete_mps::limits::DENSITY),
+        ("beta", concrete_mps::limits::BETA),
+    ] {
+        let at = xml
+            .find(&format!(r#"name="{name}""#))
+            .unwrap_or_else(|| panic!("{name} missing"));
+        let real = &xml[at..at + xml[at..].find("</ScalarVariable>").unwrap()];
+        let want = format!(r#"min="{:?}" max="{:?}""#, range.min, range.max);
+        assert!(real.contains(&want), "{name}: {real}");
     }
 }
 

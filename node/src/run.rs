@@ -55,9 +55,13 @@ fn check_parameter(name: &str, value: &ParameterValue) -> Result<(), String> {
         }
     };
     match name {
-        "yield_stress" => positive("Pa", number(value)?, true),
-        "plastic_viscosity" => positive("Pa s", number(value)?, false),
-        "density" => positive("kg/m3", number(value)?, false),
+        "yield_stress" | "plastic_viscosity" | "density" => {
+            let v = number(value)?;
+            match concrete_mps::limits::range(name) {
+                Some(range) => range.check(v).map_err(|why| format!("{name} {why}")),
+                None => Err(format!("{name} has no material range")),
+            }
+        }
         "publish_rate" => {
             let v = number(value)?;
             positive("Hz", v, false)?;
@@ -469,7 +473,17 @@ mod tests {
         assert!(check_parameter("yield_stress", &ParameterValue::Double(10.0)).is_ok());
         assert!(check_parameter("yield_stress", &ParameterValue::Double(0.0)).is_ok());
         let e = check_parameter("yield_stress", &ParameterValue::Double(-1.0)).unwrap_err();
-        assert!(e.contains(">= 0"), "{e}");
+        assert_eq!(e, "yield_stress must lie in [0, 1e6] Pa, got -1");
+        // finite but past what the solver keeps finite: refused, as in the FMU and the scene
+        let e = check_parameter("density", &ParameterValue::Double(1e300)).unwrap_err();
+        assert!(
+            e.contains("[0.01, 1e5] kg/m3") && e.contains("1e300"),
+            "{e}"
+        );
+        let e =
+            check_parameter("plastic_viscosity", &ParameterValue::Integer(i64::MAX)).unwrap_err();
+        assert!(e.starts_with("plastic_viscosity must lie in"), "{e}");
+        assert!(check_parameter("density", &ParameterValue::Integer(2300)).is_ok());
         assert!(check_parameter("yield_stress", &ParameterValue::Double(f64::NAN)).is_err());
         assert!(check_parameter("plastic_viscosity", &ParameterValue::Double(0.0)).is_err());
         assert!(check_parameter("density", &ParameterValue::String("x".into())).is_err());

@@ -60,9 +60,13 @@ impl Rheology {
         }
     }
 
-    /// Whether the law has a yield stress at all.
+    /// Whether the law has a yield stress at all. A yield stress so small that
+    /// pi_c = beta tau_y / eta underflows to 0 (5e-324 Pa at eta = 50 Pa s) counts
+    /// as none: the plug viscosity eta + tau_y / pi_c would be infinite.
     pub fn has_yield_stress(&self) -> bool {
-        self.model != RheologyModel::Newtonian && self.yield_stress > 0.0
+        self.model != RheologyModel::Newtonian
+            && self.yield_stress > 0.0
+            && self.beta * self.yield_stress / self.plastic_viscosity > 0.0
     }
 
     /// Whether the effective viscosity or the unyielded test depends on the
@@ -151,6 +155,18 @@ mod tests {
         assert!((r.stress(2.0) - (125.0 + 100.0)).abs() < 1e-9);
         assert!(r.is_unyielded(0.049));
         assert!(!r.is_unyielded(0.051));
+    }
+
+    #[test]
+    fn a_yield_stress_whose_critical_rate_underflows_counts_as_none() {
+        let r = Rheology::bingham(5e-324, 50.0, 0.02);
+        assert!(!r.has_yield_stress());
+        assert_eq!(r.effective_viscosity(0.0), 50.0);
+        assert!(!r.is_unyielded(0.0));
+        // a tiny one that does not underflow gives a finite plug
+        let r = Rheology::bingham(1e-300, 50.0, 0.02);
+        assert!(r.has_yield_stress());
+        assert!(r.plug_viscosity().is_finite());
     }
 
     #[test]

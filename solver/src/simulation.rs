@@ -7,6 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
+use crate::limits;
 use crate::observe::Observables;
 use crate::rheology::Rheology;
 use crate::scene::Scene;
@@ -111,6 +112,13 @@ fn check_finite(name: &str, v: f64) -> Result<(), SimError> {
     }
 }
 
+/// A material value against the range every entry point shares ([`limits`]).
+fn check_material(range: &limits::Range, v: f64) -> Result<(), SimError> {
+    range
+        .check(v)
+        .map_err(|why| SimError::invalid(range.name, why))
+}
+
 impl Simulation {
     /// Build the particles of a (validated) scene.
     pub fn from_scene(scene: &Scene) -> Result<Simulation, SimError> {
@@ -189,25 +197,14 @@ impl Simulation {
     }
 
     /// Change yield stress (Pa) and plastic viscosity (Pa s); the next step uses them.
+    /// Each must lie in its [`limits`] range; a refused pair changes nothing.
     pub fn set_rheology(
         &mut self,
         yield_stress: f64,
         plastic_viscosity: f64,
     ) -> Result<(), SimError> {
-        check_finite("yield_stress", yield_stress)?;
-        check_finite("plastic_viscosity", plastic_viscosity)?;
-        if yield_stress < 0.0 {
-            return Err(SimError::invalid(
-                "yield_stress",
-                format!("must be >= 0 Pa, got {yield_stress}"),
-            ));
-        }
-        if plastic_viscosity <= 0.0 {
-            return Err(SimError::invalid(
-                "plastic_viscosity",
-                format!("must be > 0 Pa s, got {plastic_viscosity}"),
-            ));
-        }
+        check_material(&limits::YIELD_STRESS, yield_stress)?;
+        check_material(&limits::PLASTIC_VISCOSITY, plastic_viscosity)?;
         self.scene.material.yield_stress = yield_stress;
         self.scene.material.plastic_viscosity = plastic_viscosity;
         let r = self.rheology();
@@ -215,30 +212,18 @@ impl Simulation {
         Ok(())
     }
 
-    /// Change the bi-viscosity factor beta (0 < beta <= 1).
+    /// Change the bi-viscosity factor beta ([`limits::BETA`]: 1e-9 <= beta <= 1).
     pub fn set_beta(&mut self, beta: f64) -> Result<(), SimError> {
-        check_finite("beta", beta)?;
-        if !(beta > 0.0 && beta <= 1.0) {
-            return Err(SimError::invalid(
-                "beta",
-                format!("must lie in (0, 1], got {beta}"),
-            ));
-        }
+        check_material(&limits::BETA, beta)?;
         self.scene.material.beta = beta;
         let r = self.rheology();
         dispatch!(mut self, s => s.set_rheology(r));
         Ok(())
     }
 
-    /// Change the density (kg/m3); the next step uses it.
+    /// Change the density (kg/m3, within [`limits::DENSITY`]); the next step uses it.
     pub fn set_density(&mut self, density: f64) -> Result<(), SimError> {
-        check_finite("density", density)?;
-        if density <= 0.0 {
-            return Err(SimError::invalid(
-                "density",
-                format!("must be > 0 kg/m3, got {density}"),
-            ));
-        }
+        check_material(&limits::DENSITY, density)?;
         self.scene.material.density = density;
         dispatch!(mut self, s => s.set_density(density));
         Ok(())

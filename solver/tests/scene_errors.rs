@@ -50,6 +50,20 @@ fn physically_impossible_values_name_their_field() {
             "material.yield_stress",
         ),
         ("beta = 0.02", "beta = 0.0", "material.beta"),
+        // finite, positive, and past what the solver keeps finite (limits.rs):
+        // 1e300 kg/m3 lost 286 of 432 particles through the walls in 0.3 s
+        ("density = 2300.0", "density = 1e300", "material.density"),
+        (
+            "plastic_viscosity = 50.0",
+            "plastic_viscosity = 1e300",
+            "material.plastic_viscosity",
+        ),
+        (
+            "yield_stress = 125.0",
+            "yield_stress = 1e7",
+            "material.yield_stress",
+        ),
+        ("beta = 0.02", "beta = 1e-12", "material.beta"),
         (
             "particle_spacing = 0.008333333333333333",
             "particle_spacing = 0.0",
@@ -208,6 +222,8 @@ fn bad_api_values_are_refused_and_state_kept() {
         (-1.0, 50.0, "yield_stress"),
         (125.0, 0.0, "plastic_viscosity"),
         (125.0, f64::INFINITY, "plastic_viscosity"),
+        (1e7, 50.0, "yield_stress"),
+        (125.0, 1e300, "plastic_viscosity"),
     ] {
         let msg = sim.set_rheology(tau, eta).unwrap_err().to_string();
         assert!(msg.contains(name), "{msg}");
@@ -217,7 +233,17 @@ fn bad_api_values_are_refused_and_state_kept() {
         .unwrap_err()
         .to_string()
         .contains("density"));
+    let msg = sim.set_density(1e300).unwrap_err().to_string();
+    assert!(
+        msg.contains("density") && msg.contains("[0.01, 1e5] kg/m3"),
+        "{msg}"
+    );
     assert!(sim.set_beta(0.0).unwrap_err().to_string().contains("beta"));
+    assert!(sim
+        .set_beta(1e-12)
+        .unwrap_err()
+        .to_string()
+        .contains("beta"));
     // lflow has no inlet: a positive pour rate is refused, 0 is fine
     assert!(sim
         .set_pour_rate(1e-3)

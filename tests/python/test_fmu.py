@@ -75,6 +75,16 @@ def test_validate_fmu_reports_no_problem(fmu_file):
     assert validate_fmu(fmu_file) == []
 
 
+def test_material_variables_declare_the_solver_ranges(fmu_md):
+    # fmpy reads min/max, so an importer can show and clamp them; the start lies inside
+    v = {x.name: x for x in fmu_md.modelVariables}
+    for name, lo, hi in (("yield_stress", 0.0, 1e6), ("plastic_viscosity", 1e-6, 1e9),
+                         ("density", 1e-2, 1e5), ("beta", 1e-9, 1.0)):
+        assert (float(v[name].min), float(v[name].max)) == (lo, hi), name
+        assert lo <= float(v[name].start) <= hi, name
+    assert v["pour_rate"].min is None and v["pour_rate"].max is None
+
+
 def test_model_description_lists_the_variables(fmu_md, fmu_file, capsys):
     v = {x.name: x for x in fmu_md.modelVariables}
     assert set(v) == set(INPUTS) | PARAMETERS | OUTPUTS
@@ -317,6 +327,8 @@ def expect_error(slave, fn, *names):
         ("plastic_viscosity", 0.0),
         ("plastic_viscosity", float("inf")),
         ("density", 0.0),
+        ("density", 1e300),  # finite but past the solver's range: lost particles through walls
+        ("plastic_viscosity", 1e300),
         ("beta", 2.0),
         ("particle_spacing", -0.01),
     ],

@@ -101,7 +101,8 @@ def test_parameters_through_the_parameter_service(tmp_path):
     set_ok, get_new, neg, nan, visc0, rate_neg, get_after = steps[1:8]
     assert set_ok["rc"] == 0 and "successful=true" in set_ok["stdout"], set_ok
     assert "yield_stress=Double(42.5)" in get_new["stdout"], get_new
-    for refused, why in ((neg, ">= 0"), (nan, "finite"), (visc0, "> 0"), (rate_neg, "> 0")):
+    for refused, why in ((neg, "must lie in [0, 1e6] Pa, got -5"), (nan, "finite"),
+                        (visc0, "must lie in [1e-6, 1e9] Pa s, got 0"), (rate_neg, "> 0")):
         assert refused["rc"] != 0 and "successful=false" in refused["stdout"], refused
         assert why in refused["stdout"], refused
     assert "yield_stress=Double(42.5)" in get_after["stdout"], "a refused value leaves the parameter as it was"

@@ -94,6 +94,9 @@ pub struct Variable {
     pub start: Option<Start>,
     /// Name of a unit in [`ModelInfo::units`] (Real variables only).
     pub unit: Option<&'static str>,
+    /// Inclusive `min` and `max` of a Real (written to modelDescription.xml,
+    /// where importers show and enforce them); `None`: unbounded.
+    pub bounds: Option<(f64, f64)>,
     pub description: &'static str,
 }
 

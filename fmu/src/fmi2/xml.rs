@@ -140,6 +140,9 @@ fn model_description_with_guid(info: &ModelInfo, guid: &str) -> String {
             }
             None => {}
         }
+        if let Some((min, max)) = v.bounds {
+            let _ = write!(attrs, r#" min="{}" max="{}""#, real(min), real(max));
+        }
         let _ = writeln!(x, "      <{}{attrs}/>", v.ty.xml_name());
         let _ = writeln!(x, "    </ScalarVariable>");
     }

@@ -2,6 +2,7 @@
 
 use super::{FluidShape, Scene, Solid};
 use crate::error::SceneError;
+use crate::limits::{self, number};
 
 type R = Result<(), SceneError>;
 
@@ -25,7 +26,10 @@ fn positive(field: &str, v: f64) -> R {
     if v > 0.0 {
         Ok(())
     } else {
-        Err(SceneError::invalid(field, format!("must be > 0, got {v}")))
+        Err(SceneError::invalid(
+            field,
+            format!("must be > 0, got {}", number(v)),
+        ))
     }
 }
 
@@ -34,7 +38,10 @@ fn non_negative(field: &str, v: f64) -> R {
     if v >= 0.0 {
         Ok(())
     } else {
-        Err(SceneError::invalid(field, format!("must be >= 0, got {v}")))
+        Err(SceneError::invalid(
+            field,
+            format!("must be >= 0, got {}", number(v)),
+        ))
     }
 }
 
@@ -45,7 +52,12 @@ fn in_range(field: &str, v: f64, lo: f64, hi: f64) -> R {
     } else {
         Err(SceneError::invalid(
             field,
-            format!("must lie in [{lo}, {hi}], got {v}"),
+            format!(
+                "must lie in [{}, {}], got {}",
+                number(lo),
+                number(hi),
+                number(v)
+            ),
         ))
     }
 }
@@ -175,15 +187,18 @@ pub(super) fn validate(s: &Scene) -> R {
     positive("out_of_plane_width", s.out_of_plane_width)?;
 
     let m = &s.material;
-    positive("material.density", m.density)?;
-    non_negative("material.yield_stress", m.yield_stress)?;
-    positive("material.plastic_viscosity", m.plastic_viscosity)?;
-    in_range("material.beta", m.beta, 1e-9, 1.0)?;
-    if m.beta <= 0.0 {
-        return Err(SceneError::invalid("material.beta", "must be > 0"));
+    for (range, v) in [
+        (limits::DENSITY, m.density),
+        (limits::YIELD_STRESS, m.yield_stress),
+        (limits::PLASTIC_VISCOSITY, m.plastic_viscosity),
+        (limits::BETA, m.beta),
+        (limits::PAPANASTASIOU_M, m.papanastasiou_m),
+        (limits::FLOW_INDEX, m.flow_index),
+    ] {
+        range
+            .check(v)
+            .map_err(|why| SceneError::invalid(format!("material.{}", range.name), why))?;
     }
-    positive("material.papanastasiou_m", m.papanastasiou_m)?;
-    in_range("material.flow_index", m.flow_index, 0.05, 5.0)?;
 
     vector("gravity", &s.gravity, d)?;
 
