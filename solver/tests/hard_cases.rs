@@ -259,6 +259,50 @@ fn stiff_plugs_beta_1e_4_and_eta_1000() {
     }
 }
 
+/// The corners of the material ranges (`concrete_mps::limits`) on the L-flow
+/// column: the stiffest plug the ranges allow (tau_y, eta at their maxima, beta
+/// at its minimum: eta_0 = 1e18 Pa s) does not move, and the lightest and the
+/// heaviest density keep the invariants (before the ranges, density 1e10 lost
+/// particles through the walls and eta 1e300 flowed like water).
+#[test]
+fn material_range_corners_keep_the_invariants() {
+    use concrete_mps::limits::{BETA, DENSITY, PLASTIC_VISCOSITY, YIELD_STRESS};
+    let cases = [
+        (
+            "stiffest plug",
+            YIELD_STRESS.max,
+            PLASTIC_VISCOSITY.max,
+            BETA.min,
+            2300.0,
+        ),
+        ("lightest", 125.0, 50.0, 0.02, DENSITY.min),
+        ("heaviest", 125.0, 50.0, 0.02, DENSITY.max),
+        ("thinnest", 0.0, PLASTIC_VISCOSITY.min, 0.02, 1000.0),
+    ];
+    for (label, tau, eta, beta, rho) in cases {
+        let mut s = lflow(1.0 / 60.0);
+        s.material.yield_stress = tau;
+        s.material.plastic_viscosity = eta;
+        s.material.beta = beta;
+        s.material.density = rho;
+        s.validate().unwrap_or_else(|e| panic!("{label}: {e}"));
+        let mut sim = Simulation::from_scene(&s).unwrap();
+        let mut c = Checker::new(label, &sim);
+        run_checked(&mut sim, &mut c, 0.3, 25);
+        let o = sim.observables();
+        assert!(o.ppe_converged, "{label}: last PPE solve did not converge");
+        assert!(o.max_speed_m_s < 2.5, "{label}: {} m/s", o.max_speed_m_s);
+        if label == "stiffest plug" || label == "lightest" {
+            // eta_0 = 1e18 Pa s, or nu = 5000 m2/s: the column stands
+            assert!(o.max_speed_m_s < 1e-3, "{label}: {} m/s", o.max_speed_m_s);
+            assert!(o.flow_distance_m < 1e-3, "{label}: {} m", o.flow_distance_m);
+        } else {
+            // nu = 5e-4 m2/s or water without viscosity: the column runs out
+            assert!(o.flow_distance_m > 0.05, "{label}: {} m", o.flow_distance_m);
+        }
+    }
+}
+
 /// The folder of the heavier hard-case scenes (not built-ins; loaded by path).
 fn hard_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/scenes/hard")

@@ -23,6 +23,10 @@ pub struct Cli {
 /// Material and resolution overrides shared by `run` and `sweep`.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct Overrides {
+    /// Material model: bingham (the seed's bi-viscosity law), newtonian,
+    /// papanastasiou, herschel-bulkley
+    #[arg(long, value_name = "MODEL", value_parser = parse_model)]
+    pub model: Option<crate::rheology::RheologyModel>,
     /// Yield stress tau_y (Pa)
     #[arg(long, value_name = "PA")]
     pub yield_stress: Option<f64>,
@@ -60,8 +64,40 @@ pub enum Command {
     },
 }
 
+/// A `--model` value, spelled as in a scene file's `[material] model`.
+fn parse_model(s: &str) -> Result<crate::rheology::RheologyModel, String> {
+    use crate::rheology::RheologyModel as M;
+    match s {
+        "bingham" => Ok(M::Bingham),
+        "newtonian" => Ok(M::Newtonian),
+        "papanastasiou" => Ok(M::Papanastasiou),
+        "herschel-bulkley" => Ok(M::HerschelBulkley),
+        other => Err(format!(
+            "unknown model `{other}`: bingham, newtonian, papanastasiou or herschel-bulkley"
+        )),
+    }
+}
+
 /// Apply overrides to a scene and re-validate it (errors name the option).
+/// A yield stress or beta given for a Newtonian material is refused: the law
+/// ignores both, so the run would silently be the scene's fluid
+/// (`run dam-break --yield-stress 100` was plain water).
 pub fn apply(scene: &mut crate::Scene, o: &Overrides) -> Result<(), String> {
+    if let Some(m) = o.model {
+        scene.material.model = m;
+    }
+    if scene.material.model == crate::rheology::RheologyModel::Newtonian {
+        let ignored = [
+            ("--yield-stress", o.yield_stress.filter(|&v| v != 0.0)),
+            ("--beta", o.beta),
+        ];
+        if let Some((flag, _)) = ignored.iter().find(|(_, v)| v.is_some()) {
+            return Err(format!(
+                "{flag} has no effect: scene `{}`'s material is newtonian (add --model bingham)",
+                scene.name
+            ));
+        }
+    }
     if let Some(v) = o.yield_stress {
         scene.material.yield_stress = v;
     }
@@ -83,4 +119,56 @@ pub fn apply(scene: &mut crate::Scene, o: &Overrides) -> Result<(), String> {
     scene
         .validate()
         .map_err(|e| format!("{e} (after the command-line overrides)"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rheology::RheologyModel;
+
+    #[test]
+    fn a_yield_stress_for_a_newtonian_scene_is_refused_unless_the_model_changes() {
+        let mut water = crate::Scene::builtin("dam-break").unwrap();
+        let o = Overrides {
+            yield_stress: Some(100.0),
+            ..Default::default()
+        };
+        let e = apply(&mut water.clone(), &o).unwrap_err();
+        assert!(
+            e.starts_with("--yield-stress has no effect") && e.contains("dam-break"),
+            "{e}"
+        );
+        let beta = Overrides {
+            beta: Some(0.01),
+            ..Default::default()
+        };
+        assert!(apply(&mut water.clone(), &beta)
+            .unwrap_err()
+            .starts_with("--beta"));
+        // a zero yield stress agrees with the law; a model switch makes it count
+        let zero = Overrides {
+            yield_stress: Some(0.0),
+            ..Default::default()
+        };
+        assert_eq!(apply(&mut water.clone(), &zero), Ok(()));
+        let bingham = Overrides {
+            model: Some(RheologyModel::Bingham),
+            ..o
+        };
+        assert_eq!(apply(&mut water, &bingham), Ok(()));
+        assert_eq!(water.material.model, RheologyModel::Bingham);
+        assert_eq!(water.material.yield_stress, 100.0);
+    }
+
+    #[test]
+    fn model_names_parse_as_in_a_scene_file() {
+        assert_eq!(
+            parse_model("herschel-bulkley"),
+            Ok(RheologyModel::HerschelBulkley)
+        );
+        assert_eq!(parse_model("newtonian"), Ok(RheologyModel::Newtonian));
+        assert!(parse_model("Bingham")
+            .unwrap_err()
+            .contains("unknown model `Bingham`"));
+    }
 }

@@ -235,7 +235,12 @@ pub struct TimeControl {
     /// Fixed time step (s). When absent, the step adapts to `courant`.
     #[serde(default)]
     pub dt: Option<f64>,
-    /// Courant number u_max dt / l0 of the adaptive step.
+    /// Courant number u_max dt / l0 of the adaptive step. The water dam break
+    /// kept its largest kinetic energy below the column's potential energy
+    /// (61 J) up to 0.4 at l0 = 7.3, 5 and 3.65 mm; at 0.5 (5 mm) it reached
+    /// 78 J and at 0.8 (7.3 mm) 1078 J (docs/BENCH.md, fourteenth session), so
+    /// the default 0.2 leaves a factor of 2. `lflow`'s step is set by the
+    /// gravity-wave limit, not by this number.
     #[serde(default = "default_courant")]
     pub courant: f64,
     /// Cap of the adaptive step (s).
