@@ -58,7 +58,7 @@ impl<const D: usize> Inlet<D> {
     pub fn new(spec: &InletSpec, l0: f64, particle_volume: f64) -> Self {
         let center = SVector::<f64, D>::from_fn(|k, _| spec.position[k]);
         let direction = SVector::<f64, D>::from_fn(|k, _| spec.direction[k]).normalize();
-        let m = ((spec.width / l0).floor() as usize).max(1);
+        let m = spec.sites_across(l0);
         let offs: Vec<f64> = (0..m)
             .map(|k| (k as f64 - (m as f64 - 1.0) / 2.0) * l0)
             .collect();

@@ -85,6 +85,31 @@ pub const FLOW_INDEX: Range = Range {
     min_excluded: false,
 };
 
+/// Fastest inflow through a pour nozzle (m/s): the pour rate a scene accepts is
+/// this speed times the nozzle's cross-section ([`crate::Scene::max_pour_rate`]).
+/// A concrete pump's hose delivers 1-4 m/s. Measured on `channel-pour` (6 cm
+/// nozzle, l0 = 1 cm, 0.3 s; `inlet.rate` raised): 10 m/s kept every particle
+/// (to 1.5 s too, 0.165 m3 poured), 20 m/s lost 46 through the walls, 40 m/s
+/// 2112; 100 m3/s (8333 m/s) lost 13119 and needed 60 s of wall time for 3 ms,
+/// the Courant step shrinking with the inflow speed.
+pub const MAX_INFLOW_SPEED: f64 = 10.0;
+
+/// `Ok` for a pour rate q (m3/s) up to `max` ([`crate::Scene::max_pour_rate`]);
+/// otherwise why not, without the value's name. Sign and finiteness are the
+/// caller's to check first.
+pub fn check_pour_rate(q: f64, max: f64) -> Result<(), String> {
+    if q <= max {
+        Ok(())
+    } else {
+        Err(format!(
+            "must be at most {} m3/s ({} m/s through this scene's nozzle), got {}",
+            number(max),
+            number(MAX_INFLOW_SPEED),
+            number(q)
+        ))
+    }
+}
+
 /// Every range, for adapters that look one up by name.
 pub const ALL: &[Range] = &[
     DENSITY,

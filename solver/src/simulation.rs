@@ -179,14 +179,20 @@ impl Simulation {
     }
 
     /// Volumetric pour rate (m3/s). In 2D it is spread over the scene's
-    /// `out_of_plane_width`. It overrides the scene's schedule from now on.
+    /// `out_of_plane_width`. It overrides the scene's schedule from now on. At
+    /// most [`Scene::max_pour_rate`] (10 m/s through the nozzle): faster pours
+    /// pushed particles through the walls and shrank the step without bound.
     pub fn set_pour_rate(&mut self, m3_per_s: f64) -> Result<(), SimError> {
         check_finite("pour_rate", m3_per_s)?;
         if m3_per_s < 0.0 {
             return Err(SimError::invalid(
                 "pour_rate",
-                format!("must be >= 0 m3/s, got {m3_per_s}"),
+                format!("must be >= 0 m3/s, got {}", limits::number(m3_per_s)),
             ));
+        }
+        if let Some(max) = self.scene.max_pour_rate() {
+            limits::check_pour_rate(m3_per_s, max)
+                .map_err(|why| SimError::invalid("pour_rate", why))?;
         }
         dispatch!(mut self, s => s.set_pour_rate(m3_per_s))
     }

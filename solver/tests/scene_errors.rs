@@ -264,6 +264,39 @@ fn bad_api_values_are_refused_and_state_kept() {
     );
 }
 
+/// A pour faster than 10 m/s through the nozzle is refused in the scene file and
+/// through the API (channel-pour's nozzle: 6 sites x 1 cm x 0.2 m, 0.12 m3/s).
+/// At 20 m/s the pour lost 46 particles through the walls in 0.3 s; at 100 m3/s
+/// the step shrank so far that 3 ms took a minute.
+#[test]
+fn a_pour_past_the_nozzles_limit_is_refused() {
+    let text = builtin_text("channel-pour").unwrap();
+    let scene = Scene::from_toml_str(text).unwrap();
+    let max = scene.max_pour_rate().unwrap();
+    assert!((max - 0.12).abs() < 1e-12, "{max}");
+    assert_eq!(Scene::builtin("lflow").unwrap().max_pour_rate(), None);
+    for (from, to, field) in [
+        ("rate = 2.0e-3", "rate = 1.0", "inlet.rate"),
+        (
+            "rate = 2.0e-3",
+            "rate = 2.0e-3\nschedule = [[0.0, 0.01], [5.0, 0.5]]",
+            "inlet.schedule[1][1]",
+        ),
+    ] {
+        assert!(text.contains(from));
+        let err = Scene::from_toml_str(&text.replacen(from, to, 1)).expect_err(to);
+        let msg = err.to_string();
+        assert_eq!(field_of(err), field, "{msg}");
+        assert!(msg.contains("at most 0.12 m3/s"), "{msg}");
+    }
+    let mut sim = Simulation::from_scene(&scene).unwrap();
+    let before = sim.snapshot();
+    let msg = sim.set_pour_rate(1.0).unwrap_err().to_string();
+    assert!(msg.contains("pour_rate") && msg.contains("10 m/s"), "{msg}");
+    assert_eq!(sim.snapshot(), before);
+    assert!(sim.set_pour_rate(max).is_ok());
+}
+
 #[test]
 fn particle_shifting_out_of_range_names_its_field() {
     let with = |value: &str| {

@@ -375,6 +375,25 @@ def test_scene_without_inlet_needs_zero_pour_rate(fmu_slave):
     expect_error(s, lambda: s.set(pour_rate=1e-3), "pour_rate", "inlet")
 
 
+def test_pour_rate_past_the_nozzles_limit_is_refused(fmu_slave):
+    # channel-pour's 6 cm nozzle (0.2 m wide): at most 10 m/s, 0.12 m3/s; 1 m3/s (83 m/s)
+    # used to push particles through the walls
+    s = fmu_slave()
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    s.set(**coarse(pour_rate=1.0))
+    msg = expect_error(s, s.fmu.exitInitializationMode, "pour_rate", "at most 0.12 m3/s")
+    assert "10 m/s" in msg, msg
+    s.set(pour_rate=0.12)  # the limit itself is accepted
+    s.fmu.exitInitializationMode()
+    s.step(0.05)
+    out = s.outputs()
+    expect_error(s, lambda: s.set(pour_rate=0.5), "pour_rate", "at most")
+    assert s.outputs() == out
+    s.set(pour_rate=2e-3)
+    s.step(0.05)
+
+
 def test_fixed_parameters_and_outputs_cannot_be_set_while_stepping(fmu_slave):
     s = fmu_slave()
     s.init(**coarse())

@@ -226,6 +226,13 @@ pub struct InletSpec {
     pub schedule: Vec<[f64; 2]>,
 }
 
+impl InletSpec {
+    /// Lattice sites across the nozzle's width at spacing l0 (at least one).
+    pub fn sites_across(&self, l0: f64) -> usize {
+        ((self.width / l0).floor() as usize).max(1)
+    }
+}
+
 /// Time control.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -559,6 +566,24 @@ impl Scene {
         } else {
             l0 * l0 * l0
         }
+    }
+
+    /// The largest pour rate (m3/s) the inlet accepts: [`limits::MAX_INFLOW_SPEED`]
+    /// through the nozzle's lattice cross-section (the sites across its width
+    /// times l0, squared in 3D; times the out-of-plane width in 2D). `None`
+    /// without an inlet.
+    ///
+    /// [`limits::MAX_INFLOW_SPEED`]: crate::limits::MAX_INFLOW_SPEED
+    pub fn max_pour_rate(&self) -> Option<f64> {
+        let inlet = self.inlet.as_ref()?;
+        let l0 = self.particle_spacing;
+        let across = inlet.sites_across(l0) as f64 * l0;
+        let area = if self.dimension == 2 {
+            across * self.out_of_plane_width
+        } else {
+            across * across
+        };
+        Some(crate::limits::MAX_INFLOW_SPEED * area)
     }
 
     /// Re-validate after a change made through the API (e.g. a new spacing).

@@ -273,10 +273,16 @@ pub(super) fn validate(s: &Scene) -> R {
             ));
         }
         non_negative("inlet.rate", inlet.rate)?;
+        let max_rate = s.max_pour_rate().unwrap_or(f64::INFINITY);
+        let at_most = |field: &str, q: f64| {
+            limits::check_pour_rate(q, max_rate).map_err(|why| SceneError::invalid(field, why))
+        };
+        at_most("inlet.rate", inlet.rate)?;
         let mut last = f64::NEG_INFINITY;
         for (k, [t, q]) in inlet.schedule.iter().enumerate() {
             non_negative(&format!("inlet.schedule[{k}][0]"), *t)?;
             non_negative(&format!("inlet.schedule[{k}][1]"), *q)?;
+            at_most(&format!("inlet.schedule[{k}][1]"), *q)?;
             if *t < last {
                 return Err(SceneError::invalid(
                     format!("inlet.schedule[{k}][0]"),
