@@ -94,6 +94,18 @@ pub const FLOW_INDEX: Range = Range {
 /// the Courant step shrinking with the inflow speed.
 pub const MAX_INFLOW_SPEED: f64 = 10.0;
 
+/// Largest magnitude of gravity (m/s2), about 100 g: past it the pressure
+/// outgrows what the wall layers hold. Measured on `lflow` (0.3 s, `gravity`
+/// scaled): 1e2 and 1e3 m/s2 kept every particle, 1e5 lost 3 through the
+/// walls, 1e8 lost 422 and took 120 s of wall for 0.025 s.
+pub const MAX_GRAVITY: f64 = 1e3;
+
+/// Largest Courant number u_max dt / l0 a fixed step (`time.dt`) may reach
+/// before a step is refused: a particle crossing more than a spacing in one step
+/// passes the collision guard and the wall layers (`lflow` at dt = 0.02 s, about
+/// 2.4: 211 of 432 particles through the walls, silently, before this check).
+pub const MAX_FIXED_STEP_COURANT: f64 = 1.0;
+
 /// `Ok` for a pour rate q (m3/s) up to `max` ([`crate::Scene::max_pour_rate`]);
 /// otherwise why not, without the value's name. Sign and finiteness are the
 /// caller's to check first.

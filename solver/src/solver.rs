@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::SimError;
 use crate::inlet::Inlet;
 use crate::kernel::Kernel;
+use crate::limits::MAX_FIXED_STEP_COURANT;
 use crate::linalg::{MultiSystem, System};
 use crate::neighbors::{build_list, build_list_into, sort_by_cell, Grid, GroupCells, NeighborList};
 use crate::observe::{Clusters, Observables, Observer};
@@ -355,6 +356,25 @@ impl<const D: usize> Solver<D> {
         par::max(self.p.n_fluid(), |f| self.p.vel[fs + f].norm())
     }
 
+    /// Refuse a fixed step (`time.dt`) that would carry the fastest particle
+    /// more than [`MAX_FIXED_STEP_COURANT`] spacings, before anything changes.
+    /// Found on `lflow` with `time.dt` = 0.02 s: no error, 211 of 432
+    /// particles through the walls in 2 s (5e-3 s held; Courant about 0.2).
+    fn check_fixed_step(&self, dt: f64, vmax: f64) -> Result<(), SimError> {
+        let courant = vmax * dt / self.kernel.l0;
+        if courant <= MAX_FIXED_STEP_COURANT {
+            return Ok(());
+        }
+        Err(SimError::invalid(
+            "time.dt",
+            format!(
+                "{} s carries the fastest particle ({vmax:.3} m/s) {courant:.2} spacings in one step; \
+                 a fixed step must keep u_max dt / l0 <= {MAX_FIXED_STEP_COURANT}: lower it, or drop it for the adaptive step",
+                crate::limits::number(dt),
+            ),
+        ))
+    }
+
     /// Time step the adaptive rule (or the scene's fixed dt) asks for, given the
     /// largest fluid speed `vmax`.
     fn natural_dt_for(&self, vmax: f64) -> f64 {
@@ -671,6 +691,9 @@ impl<const D: usize> Solver<D> {
     /// neither changes before the step uses them).
     fn step_with(&mut self, limit: f64, vmax: f64, natural: f64) -> Result<(), SimError> {
         let t0 = std::time::Instant::now();
+        if let Some(fixed) = self.time_ctl.dt {
+            self.check_fixed_step(fixed.min(limit), vmax)?;
+        }
         // whatever becomes of the step, the state may change from here
         self.shear_on_demand = OnceLock::new();
         self.open_due_gates();

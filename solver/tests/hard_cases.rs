@@ -629,6 +629,43 @@ fn pour_until_full_blocks_the_inlet() {
     );
 }
 
+/// A fixed step too long for the motion is refused with a reason, not taken: at
+/// `time.dt` = 0.02 s `lflow` used to lose 211 of its 432 particles through the
+/// walls in 2 s without a word. The refused step leaves the state as it was.
+#[test]
+fn a_fixed_step_too_long_for_the_motion_is_refused() {
+    let mut s = Scene::load("lflow").unwrap();
+    s.time.dt = Some(0.02);
+    s.validate().unwrap();
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut refused = None;
+    for _ in 0..100 {
+        let before = sim.snapshot();
+        match sim.advance_to(sim.time() + 0.02) {
+            Ok(_) => continue,
+            Err(e) => {
+                assert_eq!(sim.snapshot(), before, "a refused step changes nothing");
+                refused = Some(e);
+                break;
+            }
+        }
+    }
+    let e = refused.expect("dt = 0.02 s on lflow must be refused once the column runs");
+    let msg = e.to_string();
+    assert!(
+        matches!(&e, SimError::InvalidValue { name, .. } if name == "time.dt"),
+        "{msg}"
+    );
+    assert!(msg.contains("u_max dt / l0 <= 1"), "{msg}");
+    let o = sim.observables();
+    assert_eq!(o.escaped_particles, 0, "nothing lost before the refusal");
+    assert!(o.time_s < 0.5, "refused early, at {} s", o.time_s);
+    // a fixed 1 ms step (the seed used 0.1 ms) runs
+    s.time.dt = Some(1e-3);
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    sim.advance_to(0.2).unwrap();
+}
+
 /// A master asking for one huge step (60 s) on a tiny scene: it lands exactly on
 /// t = 60 in sub-steps, finite and at rest; then a run of tiny steps (1e-6 s).
 #[test]

@@ -71,6 +71,8 @@ fn physically_impossible_values_name_their_field() {
         ),
         ("dimension = 2", "dimension = 4", "dimension"),
         ("gravity = [0.0, -9.81]", "gravity = [0.0]", "gravity"),
+        // 1e5 m/s2 lost particles through the walls (limits::MAX_GRAVITY)
+        ("gravity = [0.0, -9.81]", "gravity = [0.0, -1e5]", "gravity"),
         ("end_time = 180.0", "end_time = -1.0", "time.end_time"),
         ("courant = 0.2", "courant = 5.0", "time.courant"),
         // Beyond the walls across the flow (above them is open: see scene::walls_box).

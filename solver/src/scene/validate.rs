@@ -201,6 +201,17 @@ pub(super) fn validate(s: &Scene) -> R {
     }
 
     vector("gravity", &s.gravity, d)?;
+    let g = s.gravity.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if g > limits::MAX_GRAVITY {
+        return Err(SceneError::invalid(
+            "gravity",
+            format!(
+                "magnitude must be at most {} m/s2 (about 100 g), got {}",
+                number(limits::MAX_GRAVITY),
+                number(g)
+            ),
+        ));
+    }
 
     for (i, w) in s.walls.iter().enumerate() {
         let f = format!("walls[{i}]");
