@@ -104,6 +104,21 @@ def test_record_fails_clearly_on_unwritable_path(tmp_path):
     assert "/nonexistent-dir/x.mcap" in r.stderr and "No such file" in r.stderr, r.stderr
 
 
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+def test_full_disk_is_a_clear_error_naming_the_cause(tmp_path):
+    # /dev/full opens, and every write fails with ENOSPC: the first chunk or header write
+    r = subprocess.run([str(h.node_bin()), "record", "--scene", "lflow", "--mcap", "/dev/full"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0
+    assert "/dev/full" in r.stderr and "No space left on device" in r.stderr, r.stderr
+    cli = h.ROOT / "target" / "release" / "concrete-mps"
+    out = tmp_path / "run"
+    r = subprocess.run([str(cli), "run", "lflow", "--end-time", "0.05", "--no-plots", "--quiet",
+                        "--out", str(out), "--mcap", "/dev/full"], capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0
+    assert "No space left on device" in r.stderr, r.stderr
+
+
 def test_cli_run_mcap(tmp_path):
     """`concrete-mps run --mcap FILE` (the lead's CLI) writes the same kind of file."""
     cli = h.ROOT / "target" / "release" / "concrete-mps"

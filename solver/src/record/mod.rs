@@ -287,6 +287,21 @@ impl std::fmt::Debug for Recorder {
     }
 }
 
+/// An error with its causes: the mcap crate's "I/O error from writing, or
+/// reading a compression stream" alone does not say that the disk is full.
+fn with_causes(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let more = c.to_string();
+        if !text.contains(&more) {
+            text = format!("{text}: {more}");
+        }
+        cause = c.source();
+    }
+    text
+}
+
 impl Recorder {
     /// Create (truncate) `path` and write the header, schemas and channels.
     /// Fails here, with the path and the reason, when the file cannot be created.
@@ -303,6 +318,10 @@ impl Recorder {
             path: path.to_path_buf(),
             reason: e.to_string(),
         };
+        let mcap_io_err = |e: mcap::McapError| RecordError::Io {
+            path: path.to_path_buf(),
+            reason: with_causes(&e),
+        };
         if path.is_dir() {
             return Err(io_err(&"is a directory"));
         }
@@ -318,7 +337,7 @@ impl Recorder {
             // the file, so what is on disk is always a sequence of complete records.
             .disable_seeking(true)
             .create(file)
-            .map_err(|e| io_err(&e))?;
+            .map_err(mcap_io_err)?;
         let mut channels = [0u16; 4];
         let mut schema_ids: BTreeMap<&'static str, u16> = BTreeMap::new();
         for t in Topic::ALL {
@@ -327,7 +346,7 @@ impl Recorder {
                 None => {
                     let id = writer
                         .add_schema(t.type_name(), "ros2msg", t.schema_text().as_bytes())
-                        .map_err(|e| RecordError::Mcap(e.to_string()))?;
+                        .map_err(|e| RecordError::Mcap(with_causes(&e)))?;
                     schema_ids.insert(t.type_name(), id);
                     id
                 }
@@ -336,7 +355,7 @@ impl Recorder {
             md.insert("offered_qos_profiles".to_string(), t.offered_qos_yaml());
             channels[t.index()] = writer
                 .add_channel(sid, t.name(), "cdr", &md)
-                .map_err(|e| RecordError::Mcap(e.to_string()))?;
+                .map_err(|e| RecordError::Mcap(with_causes(&e)))?;
         }
         Ok(Recorder {
             writer: Some(writer),
@@ -404,7 +423,7 @@ impl Recorder {
         };
         self.sequence[i] = self.sequence[i].wrapping_add(1);
         w.write_to_known_channel(&header, serialized)
-            .map_err(|e| RecordError::Mcap(e.to_string()))
+            .map_err(|e| RecordError::Mcap(with_causes(&e)))
     }
 
     /// Write the last chunk, the summary and the footer; the file is complete.
@@ -414,7 +433,7 @@ impl Recorder {
 
     fn finish_inner(&mut self) -> Result<RecordSummary, RecordError> {
         let mut w = self.writer.take().ok_or(RecordError::Finished)?;
-        let summary = w.finish().map_err(|e| RecordError::Mcap(e.to_string()));
+        let summary = w.finish().map_err(|e| RecordError::Mcap(with_causes(&e)));
         let file = w.into_inner();
         let summary = summary?;
         file.sync_all().map_err(|e| RecordError::Io {
