@@ -289,6 +289,7 @@ def scenario_pour(a) -> dict:
     pump(a.pour_seconds, a.pour_rate, "pour")
     pump(0.5, float("nan"), "nan")
     pump(0.3, -1.0, "negative")
+    pump(0.3, 1e3, "too fast")  # 1e3 m3/s: far past 10 m/s through the nozzle
     peer.publish_malformed_pour()
     pump(0.3, None, "malformed")
     pump(0.5, 0.0, "settle")

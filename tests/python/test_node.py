@@ -69,6 +69,7 @@ def test_pour_rate_topic_drives_the_inflow(tmp_path):
     assert by["pour"] == sorted(by["pour"]), "the count grows while pouring"
     # Malformed values are refused with a reason; the node keeps running.
     assert "pour_rate refused" in err and "must be a finite number" in err and "must be >= 0" in err, err
+    assert "m/s through this scene's nozzle), got 1000" in err, err
     assert "unreadable message" in err, err
     # Pour rate 0: the inflow stops.
     assert by["stopped"], "node still publishing after the bad values"
