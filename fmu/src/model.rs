@@ -405,7 +405,8 @@ impl ConcreteMps {
         scene.validate().map_err(|e| {
             format!(
                 "`scene` = {:?} with particle_spacing = {} and the material given: {e}",
-                values.scene, scene.particle_spacing
+                values.scene,
+                concrete_mps::limits::number(scene.particle_spacing)
             )
         })?;
         let mut sim = Simulation::from_scene(&scene).map_err(sim_err)?;

@@ -394,6 +394,20 @@ def test_pour_rate_past_the_nozzles_limit_is_refused(fmu_slave):
     s.step(0.05)
 
 
+@pytest.mark.parametrize("spacing,field", [(1e-300, "particle_spacing"), (1e300, "inlet.width")])
+def test_absurd_spacing_names_the_cause_in_a_short_message(fmu_slave, spacing, field):
+    # the size check comes first (no allocation, no saturated nozzle), numbers print short
+    s = fmu_slave()
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    s.set(particle_spacing=spacing)
+    msg = expect_error(s, s.fmu.exitInitializationMode, field, repr(spacing).replace("+", ""))
+    assert len(msg) < 400, msg
+    s.set(**coarse())
+    s.fmu.exitInitializationMode()
+    s.step(0.05)
+
+
 def test_fixed_parameters_and_outputs_cannot_be_set_while_stepping(fmu_slave):
     s = fmu_slave()
     s.init(**coarse())

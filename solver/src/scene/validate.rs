@@ -85,7 +85,11 @@ fn boxed(field: &str, min: &[f64], max: &[f64], dim: usize) -> R {
         if min[k] >= max[k] {
             return Err(SceneError::invalid(
                 format!("{field}.max"),
-                format!("component {k} must exceed min ({} >= {})", min[k], max[k]),
+                format!(
+                    "component {k} must exceed min ({} >= {})",
+                    number(min[k]),
+                    number(max[k])
+                ),
             ));
         }
     }
@@ -279,21 +283,16 @@ pub(super) fn validate(s: &Scene) -> R {
                 "inlet.width",
                 format!(
                     "must be at least one particle spacing ({} m), got {}",
-                    s.particle_spacing, inlet.width
+                    number(s.particle_spacing),
+                    number(inlet.width)
                 ),
             ));
         }
         non_negative("inlet.rate", inlet.rate)?;
-        let max_rate = s.max_pour_rate().unwrap_or(f64::INFINITY);
-        let at_most = |field: &str, q: f64| {
-            limits::check_pour_rate(q, max_rate).map_err(|why| SceneError::invalid(field, why))
-        };
-        at_most("inlet.rate", inlet.rate)?;
         let mut last = f64::NEG_INFINITY;
         for (k, [t, q]) in inlet.schedule.iter().enumerate() {
             non_negative(&format!("inlet.schedule[{k}][0]"), *t)?;
             non_negative(&format!("inlet.schedule[{k}][1]"), *q)?;
-            at_most(&format!("inlet.schedule[{k}][1]"), *q)?;
             if *t < last {
                 return Err(SceneError::invalid(
                     format!("inlet.schedule[{k}][0]"),
@@ -443,9 +442,20 @@ pub(super) fn validate(s: &Scene) -> R {
             format!(
                 "{} m would need about {points:.3e} lattice points in the scene's bounding box \
                  (limit {limit:.3e} = 8 x solver.max_particles); use a coarser spacing",
-                s.particle_spacing
+                number(s.particle_spacing)
             ),
         ));
+    }
+
+    // After the size check: at an absurd spacing the nozzle's site count saturates.
+    if let (Some(inlet), Some(max_rate)) = (&s.inlet, s.max_pour_rate()) {
+        let at_most = |field: &str, q: f64| {
+            limits::check_pour_rate(q, max_rate).map_err(|why| SceneError::invalid(field, why))
+        };
+        at_most("inlet.rate", inlet.rate)?;
+        for (k, [_, q]) in inlet.schedule.iter().enumerate() {
+            at_most(&format!("inlet.schedule[{k}][1]"), *q)?;
+        }
     }
 
     if !s.walls.is_empty() {
