@@ -1,7 +1,7 @@
 //! `concrete-mps-node run`: simulate, publish, record.
 
 use std::path::PathBuf;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -31,6 +31,41 @@ pub struct RunArgs {
     pub verbose: bool,
     /// Uncompressed KiB per MCAP chunk.
     pub mcap_chunk_kib: u64,
+}
+
+/// Longest stretch of simulated time between two looks at the stop flag. A
+/// frame advances `realtime_factor / publish_rate` simulated seconds; at 0.01 Hz
+/// that was 100 s in one call, and Ctrl-C waited 69 s for it (`lflow`).
+const ADVANCE_PIECE_S: f64 = 0.1;
+
+/// Advance to `target` in equal pieces of at most [`ADVANCE_PIECE_S`] (one
+/// piece, the same steps as a plain `advance_to`, at the default 10 Hz and
+/// realtime factor 1), checking `stop` between them. `Ok(false)`: stopped early.
+fn advance_interruptibly(
+    sim: &mut Simulation,
+    target: f64,
+    stop: &AtomicBool,
+) -> Result<bool, concrete_mps::SimError> {
+    let start = sim.time();
+    let span = target - start;
+    // (a NaN span, too, goes to advance_to in one call, which refuses it)
+    if span.is_nan() || span <= ADVANCE_PIECE_S {
+        sim.advance_to(target)?;
+        return Ok(true);
+    }
+    let pieces = (span / ADVANCE_PIECE_S).ceil() as u64;
+    for k in 1..=pieces {
+        if k > 1 && stop.load(Ordering::Relaxed) {
+            return Ok(false);
+        }
+        let t = if k == pieces {
+            target
+        } else {
+            start + span * (k as f64 / pieces as f64)
+        };
+        sim.advance_to(t)?;
+    }
+    Ok(true)
 }
 
 /// A parameter value as the node wants it, or the reason it is refused.
@@ -311,12 +346,23 @@ pub fn run(args: RunArgs) -> Result<(), String> {
             }
         }
         let t0 = Instant::now();
-        if let Err(e) = sim.advance_to(target) {
-            result = Err(format!(
-                "simulation stopped at t = {:.4} s: {e}",
-                sim.time()
-            ));
-            break;
+        match advance_interruptibly(&mut sim, target, &stop) {
+            Ok(true) => {}
+            Ok(false) => {
+                // publish and record the state reached, then stop
+                eprintln!(
+                    "concrete-mps-node: stopping (signal) inside a frame, at t = {:.4} s",
+                    sim.time()
+                );
+                last = true;
+            }
+            Err(e) => {
+                result = Err(format!(
+                    "simulation stopped at t = {:.4} s: {e}",
+                    sim.time()
+                ));
+                break;
+            }
         }
         let t1 = Instant::now();
         let frame = match encoder.encode_frame(&sim, stamp(&sim, offset_s)) {

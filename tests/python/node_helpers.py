@@ -356,6 +356,17 @@ def scenario_params(a) -> dict:
             "node_stderr": log.read_text()}
 
 
+def scenario_long_frame(a) -> dict:
+    """Ctrl-C while the node computes one long frame (--rate 0.02: 50 simulated s a frame)."""
+    log = Path(a.log)
+    proc = _start_node(["run", "--scene", a.scene, "--rate", "0.02", "--mcap", a.mcap], log)
+    time.sleep(a.wait)
+    proc.send_signal(2)
+    t0 = time.time()
+    rc, out = _finish(proc, timeout=60)
+    return {"rc": rc, "waited_s": time.time() - t0, "node_stdout": out, "node_stderr": log.read_text()}
+
+
 def main():
     ap = argparse.ArgumentParser()
     sub = ap.add_subparsers(dest="scenario", required=True)
@@ -381,9 +392,14 @@ def main():
     p.add_argument("--scene", required=True)
     p.add_argument("--mcap", default="")
     p.add_argument("--log", required=True)
+    p = sub.add_parser("long_frame")
+    p.add_argument("--scene", required=True)
+    p.add_argument("--mcap", required=True)
+    p.add_argument("--wait", type=float, default=2.0)
+    p.add_argument("--log", required=True)
     a = ap.parse_args()
     fn = {"particles": scenario_particles, "pour": scenario_pour, "replay": scenario_replay,
-          "params": scenario_params}[a.scenario]
+          "params": scenario_params, "long_frame": scenario_long_frame}[a.scenario]
     print(json.dumps(fn(a)))
 
 

@@ -119,3 +119,20 @@ def test_parameters_through_the_parameter_service(tmp_path):
     with open(mcap, "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None and summary.statistics.message_count > 0
+
+
+def test_ctrl_c_inside_a_long_frame_stops_promptly_and_records_the_state(tmp_path):
+    # At --rate 0.02 a frame is 50 simulated seconds in one advance: Ctrl-C used to wait
+    # for it (69 s at 0.01 Hz on lflow). Now the node looks at the signal every 0.1 s of
+    # simulated time, publishes and records the state it reached, and finishes the file.
+    mcap = tmp_path / "long.mcap"
+    r = h.in_netns("long_frame", ["--scene", "lflow", "--mcap", str(mcap), "--wait", "2",
+                                  "--log", str(tmp_path / "node.log")], timeout=120)
+    assert r["rc"] == 0, r["node_stderr"]
+    assert r["waited_s"] < 10, r
+    assert "inside a frame" in r["node_stderr"], r["node_stderr"]
+    from mcap.reader import make_reader
+
+    with open(mcap, "rb") as f:
+        times = [m.log_time for _, ch, m in make_reader(f).iter_messages() if ch.topic == "/concrete/particles"]
+    assert len(times) == 1 and 0 < times[0] < 50e9, times
