@@ -48,12 +48,14 @@ fn advance_interruptibly(
 ) -> Result<bool, concrete_mps::SimError> {
     let start = sim.time();
     let span = target - start;
-    // (a NaN span, too, goes to advance_to in one call, which refuses it)
-    if span.is_nan() || span <= ADVANCE_PIECE_S {
+    // (t + 0.1) - t can exceed 0.1 by a rounding: a relative slack keeps the
+    // default frame one piece. A NaN span goes to advance_to, which refuses it.
+    let slack = 1.0 + 1e-9;
+    if span.is_nan() || span <= ADVANCE_PIECE_S * slack {
         sim.advance_to(target)?;
         return Ok(true);
     }
-    let pieces = (span / ADVANCE_PIECE_S).ceil() as u64;
+    let pieces = (span / (ADVANCE_PIECE_S * slack)).ceil() as u64;
     for k in 1..=pieces {
         if k > 1 && stop.load(Ordering::Relaxed) {
             return Ok(false);
@@ -513,6 +515,40 @@ fn apply_parameter(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn coarse_lflow() -> Simulation {
+        let mut s = Scene::load("lflow").unwrap();
+        s.particle_spacing = 0.025;
+        s.validate().unwrap();
+        Simulation::from_scene(&s).unwrap()
+    }
+
+    /// The default frame (0.1 s) is one piece: the same bits as a plain
+    /// advance_to, frame after frame (at t = 0.3, (t + 0.1) - t rounds above 0.1).
+    #[test]
+    fn a_default_frame_takes_the_steps_of_a_plain_advance() {
+        let stop = AtomicBool::new(false);
+        let (mut a, mut b) = (coarse_lflow(), coarse_lflow());
+        for _ in 0..5 {
+            let target = a.time() + 1.0 / 10.0;
+            assert!(advance_interruptibly(&mut a, target, &stop).unwrap());
+            b.advance_to(target).unwrap();
+            assert_eq!(a.snapshot(), b.snapshot(), "at t = {}", a.time());
+        }
+    }
+
+    /// A long frame stops after its first piece once the stop flag is up.
+    #[test]
+    fn a_long_frame_stops_between_pieces() {
+        let stop = AtomicBool::new(true);
+        let mut sim = coarse_lflow();
+        assert!(!advance_interruptibly(&mut sim, 50.0, &stop).unwrap());
+        assert!((sim.time() - 0.1).abs() < 1e-9, "{}", sim.time());
+        stop.store(false, Ordering::Relaxed);
+        assert!(advance_interruptibly(&mut sim, 0.45, &stop).unwrap());
+        assert_eq!(sim.time(), 0.45);
+        assert!(advance_interruptibly(&mut sim, f64::NAN, &stop).is_err());
+    }
 
     #[test]
     fn parameters_are_checked() {
