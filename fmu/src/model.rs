@@ -124,7 +124,7 @@ pub static VARIABLES: &[Variable] = &[
             VR_PLASTIC_VISCOSITY,
             50.0,
             "Pa.s",
-            "Bingham plastic viscosity (> 0); may change between steps",
+            "Bingham plastic viscosity; may change between steps",
         ),
         limits::PLASTIC_VISCOSITY,
     ),
@@ -334,11 +334,11 @@ impl Values {
 /// the reason. The material values use the solver's ranges
 /// ([`concrete_mps::limits`]), the same the scene file and the node use.
 pub fn check_real(name: &str, v: f64) -> Result<(), String> {
-    let shown = concrete_mps::limits::number(v);
+    let shown = limits::number(v);
     if !v.is_finite() {
         return Err(format!("`{name}` = {shown}: must be a finite number"));
     }
-    if let Some(range) = concrete_mps::limits::range(name) {
+    if let Some(range) = limits::range(name) {
         return range.check(v).map_err(|why| format!("`{name}`: {why}"));
     }
     let why = match name {
@@ -406,7 +406,7 @@ impl ConcreteMps {
             format!(
                 "`scene` = {:?} with particle_spacing = {} and the material given: {e}",
                 values.scene,
-                concrete_mps::limits::number(scene.particle_spacing)
+                limits::number(scene.particle_spacing)
             )
         })?;
         let mut sim = Simulation::from_scene(&scene).map_err(sim_err)?;
