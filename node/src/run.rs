@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use concrete_mps::record::msgs::Float64;
 use concrete_mps::record::{FrameEncoder, Recorder, RecorderOptions, Topic};
-use concrete_mps::{Scene, Simulation};
+use concrete_mps::{limits, Scene, Simulation};
 use ros2_client::{NodeOptions, ParameterValue};
 
 use crate::ros::{qos, stop_flag, RosNode, TopicPublishers};
@@ -91,14 +91,16 @@ fn check_parameter(name: &str, value: &ParameterValue) -> Result<(), String> {
             other => Err(format!("{name} must be a double, got {other:?}")),
         }
     };
+    // the solver's ranges, as the scene file and the FMU check them
+    let material = |range: &limits::Range| -> Result<(), String> {
+        range
+            .check(number(value)?)
+            .map_err(|why| format!("{name} {why}"))
+    };
     match name {
-        "yield_stress" | "plastic_viscosity" | "density" => {
-            let v = number(value)?;
-            match concrete_mps::limits::range(name) {
-                Some(range) => range.check(v).map_err(|why| format!("{name} {why}")),
-                None => Err(format!("{name} has no material range")),
-            }
-        }
+        "yield_stress" => material(&limits::YIELD_STRESS),
+        "plastic_viscosity" => material(&limits::PLASTIC_VISCOSITY),
+        "density" => material(&limits::DENSITY),
         "publish_rate" => {
             let v = number(value)?;
             positive("Hz", v, false)?;

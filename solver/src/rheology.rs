@@ -8,6 +8,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::scene::Material;
+
 /// Which regularisation of the yield stress.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -40,6 +42,19 @@ pub struct Rheology {
 }
 
 impl Rheology {
+    /// The law of a scene's material (the solver's and [`crate::Simulation`]'s one way in).
+    pub fn of(m: &Material) -> Self {
+        Rheology {
+            model: m.model,
+            yield_stress: m.yield_stress,
+            plastic_viscosity: m.plastic_viscosity,
+            beta: m.beta,
+            papanastasiou_m: m.papanastasiou_m,
+            flow_index: m.flow_index,
+        }
+        .without_underflowing_yield_stress()
+    }
+
     /// The seed's Bingham bi-viscosity law.
     pub fn bingham(yield_stress: f64, plastic_viscosity: f64, beta: f64) -> Self {
         Rheology {
@@ -50,6 +65,20 @@ impl Rheology {
             papanastasiou_m: 100.0,
             flow_index: 1.0,
         }
+        .without_underflowing_yield_stress()
+    }
+
+    /// A yield stress so small that pi_c = beta tau_y / eta underflows to 0
+    /// (5e-324 Pa at eta = 50 Pa s) is set to 0: the plug viscosity
+    /// eta + tau_y / pi_c would be infinite. Done once here, so the per-particle
+    /// [`Rheology::has_yield_stress`] stays a comparison; every normal value is
+    /// left as it is.
+    fn without_underflowing_yield_stress(mut self) -> Self {
+        if self.yield_stress > 0.0 && self.beta * self.yield_stress / self.plastic_viscosity == 0.0
+        {
+            self.yield_stress = 0.0;
+        }
+        self
     }
 
     pub fn newtonian(viscosity: f64) -> Self {
@@ -60,13 +89,10 @@ impl Rheology {
         }
     }
 
-    /// Whether the law has a yield stress at all. A yield stress so small that
-    /// pi_c = beta tau_y / eta underflows to 0 (5e-324 Pa at eta = 50 Pa s) counts
-    /// as none: the plug viscosity eta + tau_y / pi_c would be infinite.
+    /// Whether the law has a yield stress at all (the constructors have set one
+    /// whose pi_c underflows to 0).
     pub fn has_yield_stress(&self) -> bool {
-        self.model != RheologyModel::Newtonian
-            && self.yield_stress > 0.0
-            && self.beta * self.yield_stress / self.plastic_viscosity > 0.0
+        self.model != RheologyModel::Newtonian && self.yield_stress > 0.0
     }
 
     /// Whether the effective viscosity or the unyielded test depends on the
@@ -161,6 +187,7 @@ mod tests {
     fn a_yield_stress_whose_critical_rate_underflows_counts_as_none() {
         let r = Rheology::bingham(5e-324, 50.0, 0.02);
         assert!(!r.has_yield_stress());
+        assert_eq!(r.yield_stress, 0.0);
         assert_eq!(r.effective_viscosity(0.0), 50.0);
         assert!(!r.is_unyielded(0.0));
         // a tiny one that does not underflow gives a finite plug

@@ -237,15 +237,7 @@ impl Simulation {
 
     /// The material law in force.
     pub fn rheology(&self) -> Rheology {
-        let m = &self.scene.material;
-        Rheology {
-            model: m.model,
-            yield_stress: m.yield_stress,
-            plastic_viscosity: m.plastic_viscosity,
-            beta: m.beta,
-            papanastasiou_m: m.papanastasiou_m,
-            flow_index: m.flow_index,
-        }
+        Rheology::of(&self.scene.material)
     }
 
     /// Everything the CLI, the FMU and the node report.

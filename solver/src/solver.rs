@@ -148,17 +148,6 @@ fn to3<const D: usize>(v: &SVector<f64, D>) -> [f64; 3] {
     o
 }
 
-fn rheology_of(m: &Material) -> Rheology {
-    Rheology {
-        model: m.model,
-        yield_stress: m.yield_stress,
-        plastic_viscosity: m.plastic_viscosity,
-        beta: m.beta,
-        papanastasiou_m: m.papanastasiou_m,
-        flow_index: m.flow_index,
-    }
-}
-
 impl<const D: usize> Solver<D> {
     pub fn new(scene: &Scene) -> Result<Self, SimError> {
         let built = setup::build::<D>(scene)?;
@@ -179,7 +168,7 @@ impl<const D: usize> Solver<D> {
         let mut solver = Solver {
             kernel,
             material: scene.material.clone(),
-            rheology: rheology_of(&scene.material),
+            rheology: Rheology::of(&scene.material),
             gravity: vec_of(&scene.gravity),
             time_ctl: scene.time.clone(),
             spec: scene.solver.clone(),
@@ -359,7 +348,7 @@ impl<const D: usize> Solver<D> {
     /// Refuse a fixed step (`time.dt`) that would carry the fastest particle
     /// more than [`MAX_FIXED_STEP_COURANT`] spacings, before anything changes.
     /// Found on `lflow` with `time.dt` = 0.02 s: no error, 211 of 432
-    /// particles through the walls in 2 s (5e-3 s held; Courant about 0.2).
+    /// particles through the walls in 2 s (5e-3 s held: 0 lost, 0.3228 m).
     fn check_fixed_step(&self, dt: f64, vmax: f64) -> Result<(), SimError> {
         let courant = vmax * dt / self.kernel.l0;
         if courant <= MAX_FIXED_STEP_COURANT {
@@ -1158,7 +1147,7 @@ impl<const D: usize> Solver<D> {
         self.inlet = st.inlet;
         self.observer = st.observer;
         self.escaped = st.escaped;
-        self.rheology = rheology_of(&st.material);
+        self.rheology = Rheology::of(&st.material);
         self.material = st.material.clone();
         self.obs = st.obs;
         self.walls_sorted = false;

@@ -267,6 +267,7 @@ fn stiff_plugs_beta_1e_4_and_eta_1000() {
 #[test]
 fn material_range_corners_keep_the_invariants() {
     use concrete_mps::limits::{BETA, DENSITY, PLASTIC_VISCOSITY, YIELD_STRESS};
+    // (label, tau_y, eta, beta, rho, whether the column stands)
     let cases = [
         (
             "stiffest plug",
@@ -274,12 +275,13 @@ fn material_range_corners_keep_the_invariants() {
             PLASTIC_VISCOSITY.max,
             BETA.min,
             2300.0,
+            true,
         ),
-        ("lightest", 125.0, 50.0, 0.02, DENSITY.min),
-        ("heaviest", 125.0, 50.0, 0.02, DENSITY.max),
-        ("thinnest", 0.0, PLASTIC_VISCOSITY.min, 0.02, 1000.0),
+        ("lightest", 125.0, 50.0, 0.02, DENSITY.min, true),
+        ("heaviest", 125.0, 50.0, 0.02, DENSITY.max, false),
+        ("thinnest", 0.0, PLASTIC_VISCOSITY.min, 0.02, 1000.0, false),
     ];
-    for (label, tau, eta, beta, rho) in cases {
+    for (label, tau, eta, beta, rho, stands) in cases {
         let mut s = lflow(1.0 / 60.0);
         s.material.yield_stress = tau;
         s.material.plastic_viscosity = eta;
@@ -292,7 +294,7 @@ fn material_range_corners_keep_the_invariants() {
         let o = sim.observables();
         assert!(o.ppe_converged, "{label}: last PPE solve did not converge");
         assert!(o.max_speed_m_s < 2.5, "{label}: {} m/s", o.max_speed_m_s);
-        if label == "stiffest plug" || label == "lightest" {
+        if stands {
             // eta_0 = 1e18 Pa s, or nu = 5000 m2/s: the column stands
             assert!(o.max_speed_m_s < 1e-3, "{label}: {} m/s", o.max_speed_m_s);
             assert!(o.flow_distance_m < 1e-3, "{label}: {} m", o.flow_distance_m);

@@ -64,18 +64,12 @@ pub enum Command {
     },
 }
 
-/// A `--model` value, spelled as in a scene file's `[material] model`.
+/// A `--model` value, read by the scene file's own (serde) names.
 fn parse_model(s: &str) -> Result<crate::rheology::RheologyModel, String> {
-    use crate::rheology::RheologyModel as M;
-    match s {
-        "bingham" => Ok(M::Bingham),
-        "newtonian" => Ok(M::Newtonian),
-        "papanastasiou" => Ok(M::Papanastasiou),
-        "herschel-bulkley" => Ok(M::HerschelBulkley),
-        other => Err(format!(
-            "unknown model `{other}`: bingham, newtonian, papanastasiou or herschel-bulkley"
-        )),
-    }
+    use serde::de::value::{Error, StrDeserializer};
+    use serde::Deserialize;
+    crate::rheology::RheologyModel::deserialize(StrDeserializer::<Error>::new(s))
+        .map_err(|e| e.to_string())
 }
 
 /// Apply overrides to a scene and re-validate it (errors name the option).
@@ -167,8 +161,10 @@ mod tests {
             Ok(RheologyModel::HerschelBulkley)
         );
         assert_eq!(parse_model("newtonian"), Ok(RheologyModel::Newtonian));
-        assert!(parse_model("Bingham")
-            .unwrap_err()
-            .contains("unknown model `Bingham`"));
+        let e = parse_model("Bingham").unwrap_err();
+        assert!(
+            e.contains("unknown variant `Bingham`") && e.contains("`bingham`"),
+            "{e}"
+        );
     }
 }
