@@ -112,7 +112,7 @@ pub static VARIABLES: &[Variable] = &[
         VR_POUR_RATE,
         2.0e-3,
         "m3/s",
-        "Volumetric pour rate at the scene's inlet (in a 2D scene spread over its out-of-plane width); at most 10 m/s through the nozzle (channel-pour: 0.12 m3/s); must be 0 for a scene without inlet",
+        "Volumetric pour rate at the scene's inlet (in a 2D scene spread over its out-of-plane width); at most 10 m/s through the nozzle (channel-pour at its own spacing: 0.12 m3/s); must be 0 for a scene without inlet",
     ),
     bounded(
         input("yield_stress", VR_YIELD_STRESS, 125.0, "Pa", "Bingham yield stress; may change between steps"),
