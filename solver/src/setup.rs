@@ -181,6 +181,66 @@ const GATE: u8 = 2;
 const FLUID: u8 = 4;
 const REACH: u8 = 8;
 
+/// Refuse a wall that the fluid can touch but that holds only one lattice
+/// layer there with nothing behind it: no solid point and no space the fluid
+/// can fill. Such a wall's particles miss most of their neighbourhood, so their
+/// number density stays below the free-surface threshold, their pressure is
+/// held at 0 and nothing but the collision guard stops fluid passing through
+/// (measured: `concrete-mps run lflow --spacing 0.07 --end-time 3` lost 1 of
+/// 4 particles through the 0.1 m floor, one layer at that spacing; at 0.06 m,
+/// two layers, none). A thin wall with reachable space on both sides (the L's
+/// front wall at 24 mm) is the free surface's case and passes.
+fn refuse_walls_one_layer_thick<const D: usize>(
+    scene: &Scene,
+    lat: &Lattice<D>,
+    flags: &[u8],
+    face_offsets: &[[i64; D]],
+) -> Result<(), SceneError> {
+    let l0 = scene.particle_spacing;
+    let open = |f: u8| f & REACH != 0 && f & (SOLID | GATE) == 0;
+    let backed = |f: u8| f & (SOLID | GATE | REACH) != 0;
+    for (idx, &f) in flags.iter().enumerate() {
+        if !open(f) {
+            continue;
+        }
+        let c = lat.coords(idx);
+        for o in face_offsets {
+            let step = |k: i64| {
+                let mut n = [0i64; D];
+                for a in 0..D {
+                    n[a] = c[a] as i64 + k * o[a];
+                }
+                lat.flat(&n)
+            };
+            let Some(wall) = step(1).filter(|&j| flags[j] & SOLID != 0) else {
+                continue;
+            };
+            if step(2).is_some_and(|j| backed(flags[j])) {
+                continue;
+            }
+            let x = lat.point(&lat.coords(wall));
+            let which = scene
+                .walls
+                .iter()
+                .position(|s| in_solid(&x, s, l0))
+                .unwrap_or(0);
+            let at: Vec<String> = x.iter().map(|v| format!("{v:.4}")).collect();
+            return Err(SceneError::invalid(
+                format!("walls[{which}]"),
+                format!(
+                    "is one particle layer thick at ({}) m at particle_spacing = {} m, with \
+                     nothing behind it: fluid would pass through it. Make it at least two \
+                     spacings ({} m) thick there, or use a finer particle_spacing",
+                    at.join(", "),
+                    crate::limits::number(l0),
+                    crate::limits::number(2.0 * l0)
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Build particles for a scene of dimension D.
 pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
     if scene.dimension != D {
@@ -279,6 +339,8 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
             }
         }
     }
+
+    refuse_walls_one_layer_thick(scene, &lat, &flags, &face_offsets)?;
 
     // Candidates: solid or gate points within Chebyshev distance `layers_all` of
     // reachable open space (a gate point does not count as open for its own layers).
@@ -427,6 +489,41 @@ mod tests {
                 assert!(d > 0.99 * l0, "fluid {i} too close to wall {j}: {d}");
             }
         }
+    }
+
+    /// The lflow floor is 0.1 m thick: one lattice layer at 0.07 m (the point
+    /// below it, -0.105 m, lies under the box), two at 0.066 m.
+    #[test]
+    fn a_floor_one_layer_thick_is_refused_and_two_layers_pass() {
+        let mut scene = Scene::builtin("lflow").unwrap();
+        scene.particle_spacing = 0.07;
+        let e = build::<2>(&scene).unwrap_err().to_string();
+        assert!(
+            e.contains("walls[1]") && e.contains("one particle layer thick at (0.0350, -0.0350)"),
+            "{e}"
+        );
+        scene.particle_spacing = 0.066;
+        assert!(build::<2>(&scene).is_ok());
+    }
+
+    /// At 24 mm the L's front wall (1/60 m) is one lattice layer, but the
+    /// trough's open space lies behind it: not refused (`validate
+    /// lflow-convergence` runs there).
+    #[test]
+    fn a_thin_wall_with_open_space_behind_it_passes() {
+        let mut scene = Scene::builtin("lflow").unwrap();
+        scene.particle_spacing = 0.024;
+        let b = build::<2>(&scene).unwrap();
+        let front: Vec<f64> = b.particles.pos[..b.particles.fluid_start()]
+            .iter()
+            .filter(|x| x[0] > 0.09 && x[0] < 0.13 && x[1] > 0.3)
+            .map(|x| x[0])
+            .collect();
+        assert!(!front.is_empty());
+        assert!(
+            front.iter().all(|x| (x - front[0]).abs() < 1e-12),
+            "{front:?}"
+        );
     }
 
     #[test]

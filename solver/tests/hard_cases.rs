@@ -119,6 +119,52 @@ fn water_dam_break(density: f64) -> Scene {
     s
 }
 
+/// The built-in dam break (l0 = 7.3 mm) in the raised tank with its far wall
+/// `thickness` thick from 0.584 m: one lattice layer at 0.0075 m, two at
+/// 0.0146 m. With one layer and nothing behind it the wall's particles miss
+/// most of their neighbours, read as free surface (p = 0) and let water
+/// through: before `setup` refused it, that wall lost 3 particles by 0.95 s
+/// and 7 by 2.5 s (`concrete-mps run` of the TOML, tank walls at 1.2 m);
+/// two layers lost none.
+fn dam_break_with_far_wall(thickness: f64) -> Scene {
+    let mut s = Scene::load("dam-break").unwrap();
+    for w in [0, 2] {
+        match &mut s.walls[w] {
+            concrete_mps::scene::Solid::Box { max, .. } => max[1] = 1.2,
+            other => panic!("dam-break wall {w} is not a box: {other:?}"),
+        }
+    }
+    if let concrete_mps::scene::Solid::Box { min, max } = &mut s.walls[2] {
+        max[0] = min[0] + thickness;
+    }
+    s.validate().unwrap();
+    s
+}
+
+#[test]
+fn a_far_wall_one_layer_thick_is_refused() {
+    let Err(e) = Simulation::from_scene(&dam_break_with_far_wall(0.0075)) else {
+        panic!("a far wall one lattice layer thick was accepted");
+    };
+    let e = e.to_string();
+    assert!(
+        e.contains("walls[2]") && e.contains("one particle layer thick"),
+        "{e}"
+    );
+}
+
+/// The thinnest far wall `setup` accepts (two layers) holds the impact, the
+/// run-up and the wave falling back (the one-layer wall leaked from 0.9 s).
+#[test]
+fn a_far_wall_two_layers_thick_holds_the_dam_break() {
+    let s = dam_break_with_far_wall(2.0 * 0.0073);
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("dam break, far wall two layers thick", &sim);
+    c.tol = 0.02;
+    run_checked(&mut sim, &mut c, 1.2, 10);
+    assert_eq!(sim.observables().escaped_particles, 0);
+}
+
 /// tau_y = 0 and water viscosity (1e-3 Pa s), concrete density: the dam break
 /// (a = 0.146 m, l0 = a/8) hits the far wall at 0.584 m and runs up it.
 /// Energy: the collapse gains up to ~4 % of E0 (1 % of m g H) on main with the
