@@ -188,8 +188,13 @@ const REACH: u8 = 8;
 /// held at 0 and nothing but the collision guard stops fluid passing through
 /// (measured: `concrete-mps run lflow --spacing 0.07 --end-time 3` lost 1 of
 /// 4 particles through the 0.1 m floor, one layer at that spacing; at 0.06 m,
-/// two layers, none). A thin wall with reachable space on both sides (the L's
-/// front wall at 24 mm) is the free surface's case and passes.
+/// two layers, none). A thin wall with reachable space on both sides passes:
+/// the L's front wall and gate are one layer at 1/60 m and 24 mm, where the
+/// hard cases and `validate lflow-convergence` run `lflow`, and they hold its
+/// concrete. They do not always hold water: with the gate closed until 3 s,
+/// water (1e-3 Pa s) in the column put one particle through the one-layer gate
+/// at 4 m/s by 0.76 / 0.95 / 1.54 s at 20 mm / 1/60 m / 24 mm, none at 12 mm
+/// (two layers) in 2.9 s (docs/BENCH.md, fifteenth session).
 fn refuse_walls_one_layer_thick<const D: usize>(
     scene: &Scene,
     lat: &Lattice<D>,
