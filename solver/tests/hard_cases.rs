@@ -96,13 +96,8 @@ fn surface_ramp_keeps_the_invariants_and_reaches_the_ppe() {
     assert_ne!(bits[0], bits[1], "the ramp changed nothing");
 }
 
-/// The built-in dam break at l0 = a/8 with water viscosity and `density`, its
-/// side walls raised from 0.5 m to 1.2 m. The built-in tank is open at
-/// 0.5 m: a droplet thrown back from the run-up at the far wall (about
-/// (-1.2, 2.9) m/s at 0.4 s, apex 0.87 m) can fly over the back wall and
-/// leave the domain, a real splash that `escaped_particles` counts. In the
-/// raised tank an escaped particle can only be a leak.
-fn water_dam_break(density: f64) -> Scene {
+/// The built-in dam break with its side walls raised from 0.5 m to 1.2 m.
+fn raised_dam_break() -> Scene {
     let mut s = Scene::load("dam-break").unwrap();
     for w in [0, 2] {
         match &mut s.walls[w] {
@@ -110,6 +105,17 @@ fn water_dam_break(density: f64) -> Scene {
             other => panic!("dam-break wall {w} is not a box: {other:?}"),
         }
     }
+    s
+}
+
+/// The built-in dam break at l0 = a/8 with water viscosity and `density`, its
+/// side walls raised from 0.5 m to 1.2 m. The built-in tank is open at
+/// 0.5 m: a droplet thrown back from the run-up at the far wall (about
+/// (-1.2, 2.9) m/s at 0.4 s, apex 0.87 m) can fly over the back wall and
+/// leave the domain, a real splash that `escaped_particles` counts. In the
+/// raised tank an escaped particle can only be a leak.
+fn water_dam_break(density: f64) -> Scene {
+    let mut s = raised_dam_break();
     s.particle_spacing = 0.146 / 8.0;
     s.material.model = concrete_mps::RheologyModel::Bingham;
     s.material.yield_stress = 0.0;
@@ -127,13 +133,7 @@ fn water_dam_break(density: f64) -> Scene {
 /// and 7 by 2.5 s (`concrete-mps run` of the TOML, tank walls at 1.2 m);
 /// two layers lost none.
 fn dam_break_with_far_wall(thickness: f64) -> Scene {
-    let mut s = Scene::load("dam-break").unwrap();
-    for w in [0, 2] {
-        match &mut s.walls[w] {
-            concrete_mps::scene::Solid::Box { max, .. } => max[1] = 1.2,
-            other => panic!("dam-break wall {w} is not a box: {other:?}"),
-        }
-    }
+    let mut s = raised_dam_break();
     if let concrete_mps::scene::Solid::Box { min, max } = &mut s.walls[2] {
         max[0] = min[0] + thickness;
     }
