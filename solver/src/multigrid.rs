@@ -18,6 +18,8 @@
 //!   after the coarse correction, which is scaled by [`OVERCORRECTION`] (the
 //!   same symmetric M both times, so the preconditioner is symmetric positive
 //!   definite, as CG needs), a dense Cholesky solve on the coarsest level.
+//! - A W-cycle in deep hierarchies ([`W_CYCLE_LEVELS`] levels or more): each
+//!   level above the last two corrects twice with the level below it.
 //!
 //! Determinism: aggregation is serial; every parallel loop writes disjoint outputs
 //! or sums in fixed order, so the result is bit-identical on any thread count.
@@ -46,6 +48,24 @@ const NONE: u32 = u32::MAX;
 /// 1e4 particles 9.0 / 7.5 / 7.3 / 7.2 / 7.2 for 1.0 / 1.5 / 1.7 / 1.8 / 1.95,
 /// at 1e5 19.9 / 13.3 / 11.6 / 10.9 / 10.4; 1.8 keeps a margin below 2.
 const OVERCORRECTION: f64 = 1.8;
+
+/// Hierarchies with at least this many levels take the W-cycle: a level l
+/// with two or more levels below it solves its coarse problem twice, `x1 =
+/// B r`, then `x = x1 + B (r - A x1)` (B the cycle of level l + 1), which is
+/// `(2B - B A B) r`: symmetric, and positive definite while the eigenvalues mu
+/// of `B A` lie in (0, 2) (`2 mu - mu^2 > 0`), which the symmetric V-cycle's
+/// do, so the preconditioner stays one that CG can use. A W-cycle works the
+/// coarse levels more, and the V-cycle's iterations grow with the depth.
+/// Measured (PPE iterations per step and PPE ms per step of the dam break,
+/// the first 10 steps from rest, one thread, `examples/profile_step
+/// dam-break:N 10`, V against W): N = 1e5 (5 levels) 10.9 against 8.0
+/// iterations, 218 / 166 against 175 / 126 ms in two pairs of runs (20-24 %
+/// less); N = 3e4 (4 levels) 9.5 against 7.3, 34.8 / 43.4 against 33.1 / 40.5
+/// ms (5-7 %); N = 1e4 (3 levels) 7.2 against 6.6 iterations but the same
+/// time (12.6 / 12.3 against 12.6 / 12.0 ms), so three levels keep the
+/// V-cycle, and with them every built-in scene and validation case (at most
+/// about 1e4 rows) keeps its bits.
+pub const W_CYCLE_LEVELS: usize = 4;
 
 /// Dense Cholesky factor of a small SPD matrix (lower triangle, row-major).
 #[derive(Debug, Clone, Default)]
@@ -115,6 +135,19 @@ struct LevelBuf {
     x: Vec<f64>,
     r: Vec<f64>,
     t: Vec<f64>,
+    /// The first of a W-cycle's two corrections (coarse levels of a deep
+    /// hierarchy only; empty elsewhere).
+    first: Vec<f64>,
+}
+
+impl LevelBuf {
+    fn heap_bytes(&self) -> usize {
+        vec_bytes(&self.b)
+            + vec_bytes(&self.x)
+            + vec_bytes(&self.r)
+            + vec_bytes(&self.t)
+            + vec_bytes(&self.first)
+    }
 }
 
 /// The aggregation of one level into the next.
@@ -285,11 +318,7 @@ impl Multigrid {
             .iter()
             .map(|a| vec_bytes(&a.of) + vec_bytes(&a.ptr) + vec_bytes(&a.rows))
             .sum();
-        let bufs: usize = self
-            .bufs
-            .iter()
-            .map(|b| vec_bytes(&b.b) + vec_bytes(&b.x) + vec_bytes(&b.r) + vec_bytes(&b.t))
-            .sum();
+        let bufs: usize = self.bufs.iter().map(LevelBuf::heap_bytes).sum();
         self.smoothers
             .iter()
             .map(BlockIc::heap_bytes)
@@ -305,9 +334,7 @@ impl Multigrid {
     pub fn level0_bytes(&self) -> usize {
         self.aggs.first().map_or(0, |a| {
             vec_bytes(&a.of) + vec_bytes(&a.ptr) + vec_bytes(&a.rows)
-        }) + self.bufs.first().map_or(0, |b| {
-            vec_bytes(&b.b) + vec_bytes(&b.x) + vec_bytes(&b.r) + vec_bytes(&b.t)
-        })
+        }) + self.bufs.first().map_or(0, LevelBuf::heap_bytes)
     }
 
     /// Number of levels of the last setup (1 = direct solve only).
@@ -354,12 +381,14 @@ impl Multigrid {
                     Self::smoother_mut(&mut self.smoothers, l, level0).refactor(al);
                     self.coarsest_by_smoother = true;
                     self.levels = l + 1;
+                    self.size_w_cycle_buffers();
                     return;
                 }
                 None => {
                     self.direct.factor(al);
                     self.coarsest_by_smoother = false;
                     self.levels = l + 1;
+                    self.size_w_cycle_buffers();
                     return;
                 }
                 Some(nc) => {
@@ -374,6 +403,24 @@ impl Multigrid {
                 }
             }
             l += 1;
+        }
+    }
+
+    /// Whether level l corrects twice with level l + 1 ([`W_CYCLE_LEVELS`]).
+    fn w_cycle_at(levels: usize, l: usize) -> bool {
+        levels >= W_CYCLE_LEVELS && l + 2 < levels
+    }
+
+    /// `first` of every level that a W-cycle corrects with (level k when
+    /// level k - 1 corrects twice); the others keep theirs empty.
+    fn size_w_cycle_buffers(&mut self) {
+        let levels = self.levels;
+        for (k, buf) in self.bufs.iter_mut().enumerate().take(levels) {
+            let n = buf.b.len();
+            buf.first.clear();
+            if k >= 1 && Self::w_cycle_at(levels, k - 1) {
+                buf.first.resize(n, 0.0);
+            }
         }
     }
 
@@ -464,7 +511,19 @@ impl Ctx<'_> {
                 agg.members(c).iter().map(|&i| r[i as usize]).sum()
             });
         }
-        self.cycle(l + 1, &self.coarse[l], rest);
+        let ac = &self.coarse[l];
+        self.cycle(l + 1, ac, rest);
+        if Multigrid::w_cycle_at(self.levels, l) {
+            // second correction: x_c = x1 + B_c (b_c - A_c x1), `W_CYCLE_LEVELS`
+            let LevelBuf { b, x, first, .. } = &mut rest[0];
+            first.copy_from_slice(x);
+            let x1: &[f64] = first;
+            par::update(b, |c, bc| *bc -= ac.row_times(c, x1));
+            self.cycle(l + 1, ac, rest);
+            let LevelBuf { x, first, .. } = &mut rest[0];
+            let x1: &[f64] = first;
+            par::update(x, |c, xc| *xc += x1[c]);
+        }
         // prolongate and correct
         {
             let xc = &rest[0].x;
@@ -581,30 +640,76 @@ mod tests {
         }
     }
 
+    /// The shifted 2D 5-point Poisson matrix on an m x m grid.
+    fn poisson(m: usize) -> Csr {
+        Csr::assemble(m * m, |i, e| {
+            let (x, y) = (i % m, i / m);
+            if y > 0 {
+                e.push(((i - m) as u32, -1.0));
+            }
+            if x > 0 {
+                e.push(((i - 1) as u32, -1.0));
+            }
+            if x + 1 < m {
+                e.push(((i + 1) as u32, -1.0));
+            }
+            if y + 1 < m {
+                e.push(((i + m) as u32, -1.0));
+            }
+            4.0 + 1e-4
+        })
+    }
+
+    /// In a hierarchy deep enough for the W-cycle, the preconditioner is
+    /// still symmetric and positive definite (CG needs both): `u.Bv = v.Bu`
+    /// to rounding and `v.Bv > 0` for a few vectors. A cycle that smooths on
+    /// one side only is not symmetric (without the post-smoothing: -1.52
+    /// against 0.041); a second correction that drops the first one (`B (b -
+    /// A x1)`, indefinite where `B A` exceeds 1) shows in the iterations of
+    /// the test below (36 / 43 at 160^2 / 320^2).
+    #[test]
+    fn the_w_cycle_is_symmetric_and_positive_definite() {
+        let m = 200;
+        let a = poisson(m);
+        let mut mg = Multigrid::default();
+        let mut level0 = BlockIc::default();
+        mg.setup(&a, &mut level0);
+        assert!(mg.levels() >= W_CYCLE_LEVELS, "{} levels", mg.levels());
+        let n = m * m;
+        let vec_of = |k: f64| -> Vec<f64> {
+            (0..n)
+                .map(|i| ((i as f64 + 1.0) * k).sin() + 0.3 * ((i as f64) * 0.37 * k).cos())
+                .collect()
+        };
+        let dot = |p: &[f64], q: &[f64]| p.iter().zip(q).map(|(x, y)| x * y).sum::<f64>();
+        let vs: Vec<Vec<f64>> = [0.013, 0.71, 2.3].iter().map(|&k| vec_of(k)).collect();
+        let bs: Vec<Vec<f64>> = vs
+            .iter()
+            .map(|v| {
+                let mut z = vec![0.0; n];
+                mg.apply(&a, &level0, v, &mut z);
+                z
+            })
+            .collect();
+        for i in 0..vs.len() {
+            assert!(dot(&vs[i], &bs[i]) > 0.0);
+            for j in 0..i {
+                let (ub, vb) = (dot(&vs[i], &bs[j]), dot(&vs[j], &bs[i]));
+                let scale = dot(&vs[i], &bs[i]).sqrt() * dot(&vs[j], &bs[j]).sqrt();
+                assert!((ub - vb).abs() < 1e-10 * scale, "{ub} against {vb}");
+            }
+        }
+    }
+
     /// 2D 5-point Poisson with a small shift: CG with the multigrid preconditioner
     /// reproduces a known solution with few iterations that hardly grow with n,
     /// and the same bits on 1 and 2 threads.
     #[test]
     fn multigrid_cg_solves_poisson_with_flat_iterations() {
         let mut its = Vec::new();
-        for m in [40usize, 80, 160] {
+        for m in [40usize, 80, 160, 320] {
             let n = m * m;
-            let a = Csr::assemble(n, |i, e| {
-                let (x, y) = (i % m, i / m);
-                if y > 0 {
-                    e.push(((i - m) as u32, -1.0));
-                }
-                if x > 0 {
-                    e.push(((i - 1) as u32, -1.0));
-                }
-                if x + 1 < m {
-                    e.push(((i + 1) as u32, -1.0));
-                }
-                if y + 1 < m {
-                    e.push(((i + m) as u32, -1.0));
-                }
-                4.0 + 1e-4
-            });
+            let a = poisson(m);
             let x_true: Vec<f64> = (0..n).map(|i| (i as f64 * 0.01).sin()).collect();
             let mut b = vec![0.0; n];
             a.mul(&x_true, &mut b);
@@ -629,9 +734,12 @@ mod tests {
             assert!(err < 1e-6, "max error {err}");
             its.push(st.iterations);
         }
-        // measured 14 / 16 / 18 (17 / 22 / 30 without the over-correction)
+        eprintln!("multigrid CG iterations on 40^2 .. 320^2: {its:?}");
+        // measured 14 / 16 / 14 / 15 (160^2 and 320^2 have 4 and 5 levels:
+        // W-cycles); with V-cycles only 14 / 16 / 18 / 22, and without the
+        // over-correction 17 / 22 / 30 on the first three
         assert!(
-            its[2] <= its[0] + its[0] / 2 && its[2] < 24,
+            its[2] <= its[0] + its[0] / 2 && its[3] <= its[0] + 3,
             "iterations {its:?}"
         );
     }
