@@ -18,8 +18,8 @@
 //!   after the coarse correction, which is scaled by [`OVERCORRECTION`] (the
 //!   same symmetric M both times, so the preconditioner is symmetric positive
 //!   definite, as CG needs), a dense Cholesky solve on the coarsest level.
-//! - A W-cycle in deep hierarchies ([`W_CYCLE_LEVELS`] levels or more): each
-//!   level above the last two corrects twice with the level below it.
+//! - A W-cycle for large matrices ([`W_CYCLE_ROWS`] rows or more): each level
+//!   with two or more levels below it corrects twice with the next one.
 //!
 //! Determinism: aggregation is serial; every parallel loop writes disjoint outputs
 //! or sums in fixed order, so the result is bit-identical on any thread count.
@@ -49,23 +49,27 @@ const NONE: u32 = u32::MAX;
 /// at 1e5 19.9 / 13.3 / 11.6 / 10.9 / 10.4; 1.8 keeps a margin below 2.
 const OVERCORRECTION: f64 = 1.8;
 
-/// Hierarchies with at least this many levels take the W-cycle: a level l
-/// with two or more levels below it solves its coarse problem twice, `x1 =
-/// B r`, then `x = x1 + B (r - A x1)` (B the cycle of level l + 1), which is
-/// `(2B - B A B) r`: symmetric, and positive definite while the eigenvalues mu
-/// of `B A` lie in (0, 2) (`2 mu - mu^2 > 0`), which the symmetric V-cycle's
-/// do, so the preconditioner stays one that CG can use. A W-cycle works the
-/// coarse levels more, and the V-cycle's iterations grow with the depth.
-/// Measured (PPE iterations per step and PPE ms per step of the dam break,
-/// the first 10 steps from rest, one thread, `examples/profile_step
-/// dam-break:N 10`, V against W): N = 1e5 (5 levels) 10.9 against 8.0
-/// iterations, 218 / 166 against 175 / 126 ms in two pairs of runs (20-24 %
-/// less); N = 3e4 (4 levels) 9.5 against 7.3, 34.8 / 43.4 against 33.1 / 40.5
-/// ms (5-7 %); N = 1e4 (3 levels) 7.2 against 6.6 iterations but the same
-/// time (12.6 / 12.3 against 12.6 / 12.0 ms), so three levels keep the
-/// V-cycle, and with them every built-in scene and validation case (at most
-/// about 1e4 rows) keeps its bits.
-pub const W_CYCLE_LEVELS: usize = 4;
+/// Matrices with at least this many rows take the W-cycle: a level l with
+/// two or more levels below it solves its coarse problem twice, `x1 = B r`,
+/// then `x = x1 + B (r - A x1)` (B the cycle of level l + 1), which is
+/// `(2B - B A B) r`: symmetric, and positive definite while the eigenvalues
+/// mu of `B A` lie in (0, 2) (`2 mu - mu^2 > 0`), which the symmetric
+/// V-cycle's do, so the preconditioner stays one that CG can use. A W-cycle
+/// works the coarse levels more, and the V-cycle's iterations grow with the
+/// depth. Measured (PPE iterations per step and PPE ms per step of the dam
+/// break, the first 10 steps from rest, one thread, `examples/profile_step
+/// dam-break:N 10`, V against W): N = 1e5 (95583 rows, 5 levels) 10.9
+/// against 8.0 iterations, 218 / 166 against 175 / 126 ms in two pairs of
+/// runs (20-24 % less); N = 3e4 (27992 rows, 4 levels) 9.5 against 7.3,
+/// 34.8 / 43.4 against 33.1 / 40.5 ms (5-7 %); N = 1e4 (8701 rows, 3 levels)
+/// 7.2 against 6.6 iterations but the same time (12.6 / 12.3 against 12.6 /
+/// 12.0 ms). The switch is on the row count, not the depth: the depth of the
+/// 2.5 mm film of `validate bingham-poiseuille` (10416 rows) moves between 3
+/// and 4 levels from step to step, and its seed-beta row read 4.19 % instead
+/// of 4.06 % with W-cycles in the 10 of its 1851 steps that had four. Below
+/// this size every built-in scene, validation case and fingerprint keeps its
+/// bits.
+pub const W_CYCLE_ROWS: usize = 20_000;
 
 /// Dense Cholesky factor of a small SPD matrix (lower triangle, row-major).
 #[derive(Debug, Clone, Default)]
@@ -135,8 +139,8 @@ struct LevelBuf {
     x: Vec<f64>,
     r: Vec<f64>,
     t: Vec<f64>,
-    /// The first of a W-cycle's two corrections (coarse levels of a deep
-    /// hierarchy only; empty elsewhere).
+    /// The first of a W-cycle's two corrections (coarse levels of a large
+    /// matrix only; empty elsewhere).
     first: Vec<f64>,
 }
 
@@ -307,6 +311,8 @@ pub struct Multigrid {
     coarsest_by_smoother: bool,
     bufs: Vec<LevelBuf>,
     levels: usize,
+    /// The caller's matrix has at least [`W_CYCLE_ROWS`] rows.
+    w_cycle: bool,
 }
 
 impl Multigrid {
@@ -347,6 +353,7 @@ impl Multigrid {
     /// factor (a [`crate::linalg::Cg`] keeps its IC(0) buffers there, so one
     /// factor of the caller's matrix exists whichever preconditioner it uses).
     pub fn setup(&mut self, a: &Csr, level0: &mut BlockIc) {
+        self.w_cycle = a.rows() >= W_CYCLE_ROWS;
         let mut l = 0;
         loop {
             let (n, next) = {
@@ -406,19 +413,19 @@ impl Multigrid {
         }
     }
 
-    /// Whether level l corrects twice with level l + 1 ([`W_CYCLE_LEVELS`]).
-    fn w_cycle_at(levels: usize, l: usize) -> bool {
-        levels >= W_CYCLE_LEVELS && l + 2 < levels
+    /// Whether level l corrects twice with level l + 1 ([`W_CYCLE_ROWS`]).
+    fn w_cycle_at(w_cycle: bool, levels: usize, l: usize) -> bool {
+        w_cycle && l + 2 < levels
     }
 
     /// `first` of every level that a W-cycle corrects with (level k when
     /// level k - 1 corrects twice); the others keep theirs empty.
     fn size_w_cycle_buffers(&mut self) {
-        let levels = self.levels;
+        let (w_cycle, levels) = (self.w_cycle, self.levels);
         for (k, buf) in self.bufs.iter_mut().enumerate().take(levels) {
             let n = buf.b.len();
             buf.first.clear();
-            if k >= 1 && Self::w_cycle_at(levels, k - 1) {
+            if k >= 1 && Self::w_cycle_at(w_cycle, levels, k - 1) {
                 buf.first.resize(n, 0.0);
             }
         }
@@ -453,6 +460,7 @@ impl Multigrid {
             direct: &self.direct,
             coarsest_by_smoother: self.coarsest_by_smoother,
             levels: self.levels,
+            w_cycle: self.w_cycle,
         };
         ctx.cycle(0, a, &mut self.bufs);
         z[..n].copy_from_slice(&self.bufs[0].x[..n]);
@@ -469,6 +477,7 @@ struct Ctx<'a> {
     direct: &'a DenseCholesky,
     coarsest_by_smoother: bool,
     levels: usize,
+    w_cycle: bool,
 }
 
 impl Ctx<'_> {
@@ -513,8 +522,8 @@ impl Ctx<'_> {
         }
         let ac = &self.coarse[l];
         self.cycle(l + 1, ac, rest);
-        if Multigrid::w_cycle_at(self.levels, l) {
-            // second correction: x_c = x1 + B_c (b_c - A_c x1), `W_CYCLE_LEVELS`
+        if Multigrid::w_cycle_at(self.w_cycle, self.levels, l) {
+            // second correction: x_c = x1 + B_c (b_c - A_c x1), `W_CYCLE_ROWS`
             let LevelBuf { b, x, first, .. } = &mut rest[0];
             first.copy_from_slice(x);
             let x1: &[f64] = first;
@@ -660,7 +669,7 @@ mod tests {
         })
     }
 
-    /// In a hierarchy deep enough for the W-cycle, the preconditioner is
+    /// In a hierarchy large and deep enough for the W-cycle, the preconditioner is
     /// still symmetric and positive definite (CG needs both): `u.Bv = v.Bu`
     /// to rounding and `v.Bv > 0` for a few vectors. A cycle that smooths on
     /// one side only is not symmetric (without the post-smoothing: -1.52
@@ -674,7 +683,11 @@ mod tests {
         let mut mg = Multigrid::default();
         let mut level0 = BlockIc::default();
         mg.setup(&a, &mut level0);
-        assert!(mg.levels() >= W_CYCLE_LEVELS, "{} levels", mg.levels());
+        assert!(
+            m * m >= W_CYCLE_ROWS && mg.levels() >= 4,
+            "{} levels",
+            mg.levels()
+        );
         let n = m * m;
         let vec_of = |k: f64| -> Vec<f64> {
             (0..n)
@@ -735,8 +748,8 @@ mod tests {
             its.push(st.iterations);
         }
         eprintln!("multigrid CG iterations on 40^2 .. 320^2: {its:?}");
-        // measured 14 / 16 / 14 / 15 (160^2 and 320^2 have 4 and 5 levels:
-        // W-cycles); with V-cycles only 14 / 16 / 18 / 22, and without the
+        // measured 14 / 16 / 14 / 15 (160^2 and 320^2 rows take W-cycles, in
+        // 4 and 5 levels); with V-cycles only 14 / 16 / 18 / 22, and without the
         // over-correction 17 / 22 / 30 on the first three
         assert!(
             its[2] <= its[0] + its[0] / 2 && its[3] <= its[0] + 3,
