@@ -18,8 +18,9 @@
 //!   after the coarse correction, which is scaled by [`OVERCORRECTION`] (the
 //!   same symmetric M both times, so the preconditioner is symmetric positive
 //!   definite, as CG needs), a dense Cholesky solve on the coarsest level.
-//! - A W-cycle for large matrices ([`W_CYCLE_ROWS`] rows or more): each level
-//!   with two or more levels below it corrects twice with the next one.
+//! - A W-cycle for large, deep hierarchies ([`W_CYCLE_ROWS`] rows and
+//!   [`W_CYCLE_LEVELS`] levels or more): each level with two or more levels
+//!   below it corrects twice with the next one.
 //!
 //! Determinism: aggregation is serial; every parallel loop writes disjoint outputs
 //! or sums in fixed order, so the result is bit-identical on any thread count.
@@ -63,13 +64,19 @@ const OVERCORRECTION: f64 = 1.8;
 /// runs (20-24 % less); N = 3e4 (27992 rows, 4 levels) 9.5 against 7.3,
 /// 34.8 / 43.4 against 33.1 / 40.5 ms (5-7 %); N = 1e4 (8701 rows, 3 levels)
 /// 7.2 against 6.6 iterations but the same time (12.6 / 12.3 against 12.6 /
-/// 12.0 ms). The switch is on the row count, not the depth: the depth of the
-/// 2.5 mm film of `validate bingham-poiseuille` (10416 rows) moves between 3
-/// and 4 levels from step to step, and its seed-beta row read 4.19 % instead
-/// of 4.06 % with W-cycles in the 10 of its 1851 steps that had four. Below
-/// this size every built-in scene, validation case and fingerprint keeps its
-/// bits.
+/// 12.0 ms); the 3D dam break of `examples/bench3d 1 1e5` (66031 rows, 3
+/// levels: the coarsening is about 27 per level) 0.465 / 0.498 against 0.483
+/// / 0.510 s per step (3 % more). So a W-cycle needs both many rows and
+/// [`W_CYCLE_LEVELS`]. The row count alone decides for small matrices: the
+/// depth of the 2.5 mm film of `validate bingham-poiseuille` (10416 rows)
+/// moves between 3 and 4 levels from step to step, and its seed-beta row read
+/// 4.19 % instead of 4.06 % with W-cycles in the 10 of its 1851 steps that had
+/// four. Below this size every built-in scene, validation case and
+/// fingerprint keeps its bits.
 pub const W_CYCLE_ROWS: usize = 20_000;
+
+/// The fewest levels for a W-cycle ([`W_CYCLE_ROWS`]).
+pub const W_CYCLE_LEVELS: usize = 4;
 
 /// Dense Cholesky factor of a small SPD matrix (lower triangle, row-major).
 #[derive(Debug, Clone, Default)]
@@ -311,7 +318,8 @@ pub struct Multigrid {
     coarsest_by_smoother: bool,
     bufs: Vec<LevelBuf>,
     levels: usize,
-    /// The caller's matrix has at least [`W_CYCLE_ROWS`] rows.
+    /// The caller's matrix has at least [`W_CYCLE_ROWS`] rows (the depth is
+    /// checked per level, [`Multigrid::w_cycle_at`]).
     w_cycle: bool,
 }
 
@@ -415,7 +423,7 @@ impl Multigrid {
 
     /// Whether level l corrects twice with level l + 1 ([`W_CYCLE_ROWS`]).
     fn w_cycle_at(w_cycle: bool, levels: usize, l: usize) -> bool {
-        w_cycle && l + 2 < levels
+        w_cycle && levels >= W_CYCLE_LEVELS && l + 2 < levels
     }
 
     /// `first` of every level that a W-cycle corrects with (level k when
@@ -684,7 +692,7 @@ mod tests {
         let mut level0 = BlockIc::default();
         mg.setup(&a, &mut level0);
         assert!(
-            m * m >= W_CYCLE_ROWS && mg.levels() >= 4,
+            m * m >= W_CYCLE_ROWS && mg.levels() >= W_CYCLE_LEVELS,
             "{} levels",
             mg.levels()
         );
