@@ -59,7 +59,8 @@ const OVERCORRECTION: f64 = 1.8;
 /// works the coarse levels more, and the V-cycle's iterations grow with the
 /// depth. Measured (PPE iterations per step and PPE ms per step of the dam
 /// break, the first 10 steps from rest, one thread, `examples/profile_step
-/// dam-break:N 10`, V against W): N = 1e5 (95583 rows, 5 levels) 10.9
+/// dam-break:N 10`, V against W, the W-cycle in a first version that copied
+/// its two coarse vectors on every cycle): N = 1e5 (95583 rows, 5 levels) 10.9
 /// against 8.0 iterations, 218 / 166 against 175 / 126 ms in two pairs of
 /// runs (20-24 % less); N = 3e4 (27992 rows, 4 levels) 9.5 against 7.3,
 /// 34.8 / 43.4 against 33.1 / 40.5 ms (5-7 %); N = 1e4 (8701 rows, 3 levels)
@@ -318,8 +319,8 @@ pub struct Multigrid {
     coarsest_by_smoother: bool,
     bufs: Vec<LevelBuf>,
     levels: usize,
-    /// The caller's matrix has at least [`W_CYCLE_ROWS`] rows (the depth is
-    /// checked per level, [`Multigrid::w_cycle_at`]).
+    /// The last setup's hierarchy takes W-cycles: at least [`W_CYCLE_ROWS`]
+    /// rows and [`W_CYCLE_LEVELS`] levels.
     w_cycle: bool,
 }
 
@@ -361,7 +362,7 @@ impl Multigrid {
     /// factor (a [`crate::linalg::Cg`] keeps its IC(0) buffers there, so one
     /// factor of the caller's matrix exists whichever preconditioner it uses).
     pub fn setup(&mut self, a: &Csr, level0: &mut BlockIc) {
-        self.w_cycle = a.rows() >= W_CYCLE_ROWS;
+        let rows = a.rows();
         let mut l = 0;
         loop {
             let (n, next) = {
@@ -396,14 +397,14 @@ impl Multigrid {
                     Self::smoother_mut(&mut self.smoothers, l, level0).refactor(al);
                     self.coarsest_by_smoother = true;
                     self.levels = l + 1;
-                    self.size_w_cycle_buffers();
+                    self.size_w_cycle_buffers(rows);
                     return;
                 }
                 None => {
                     self.direct.factor(al);
                     self.coarsest_by_smoother = false;
                     self.levels = l + 1;
-                    self.size_w_cycle_buffers();
+                    self.size_w_cycle_buffers(rows);
                     return;
                 }
                 Some(nc) => {
@@ -421,15 +422,19 @@ impl Multigrid {
         }
     }
 
-    /// Whether level l corrects twice with level l + 1 ([`W_CYCLE_ROWS`]).
+    /// Whether level l corrects twice with level l + 1 ([`W_CYCLE_ROWS`]):
+    /// in a W-cycle hierarchy, every level with two or more below it.
     fn w_cycle_at(w_cycle: bool, levels: usize, l: usize) -> bool {
-        w_cycle && levels >= W_CYCLE_LEVELS && l + 2 < levels
+        w_cycle && l + 2 < levels
     }
 
-    /// `first` of every level that a W-cycle corrects with (level k when
-    /// level k - 1 corrects twice); the others keep theirs empty.
-    fn size_w_cycle_buffers(&mut self) {
-        let (w_cycle, levels) = (self.w_cycle, self.levels);
+    /// Decide the cycle for a hierarchy of `self.levels` over `rows` rows,
+    /// and size `first` of every level that a W-cycle corrects with (level k
+    /// when level k - 1 corrects twice); the others keep theirs empty.
+    fn size_w_cycle_buffers(&mut self, rows: usize) {
+        let levels = self.levels;
+        let w_cycle = rows >= W_CYCLE_ROWS && levels >= W_CYCLE_LEVELS;
+        self.w_cycle = w_cycle;
         for (k, buf) in self.bufs.iter_mut().enumerate().take(levels) {
             let n = buf.b.len();
             buf.first.clear();

@@ -134,9 +134,10 @@ fn water_dam_break(density: f64) -> Scene {
 /// two layers lost none.
 fn dam_break_with_far_wall(thickness: f64) -> Scene {
     let mut s = raised_dam_break();
-    if let concrete_mps::scene::Solid::Box { min, max } = &mut s.walls[2] {
-        max[0] = min[0] + thickness;
-    }
+    let concrete_mps::scene::Solid::Box { min, max } = &mut s.walls[2] else {
+        panic!("dam-break's far wall is not a box: {:?}", s.walls[2]);
+    };
+    max[0] = min[0] + thickness;
     s.validate().unwrap();
     s
 }

@@ -399,11 +399,11 @@ def test_pour_rate_past_the_nozzles_limit_is_refused(fmu_slave):
     [
         (1e-300, "particle_spacing"),
         (1e300, "inlet.width"),
-        # channel-pour's end wall (0.1 m) is one lattice layer at 0.055 m: water would pass it
+        # channel-pour's end wall (0.1 m) is one lattice layer at 0.055 m: fluid would pass it
         (0.055, "walls[2]"),
     ],
 )
-def test_absurd_spacing_names_the_cause_in_a_short_message(fmu_slave, spacing, field):
+def test_bad_spacing_names_the_cause_in_a_short_message(fmu_slave, spacing, field):
     # the size check comes first (no allocation, no saturated nozzle), numbers print short
     s = fmu_slave()
     s.fmu.setupExperiment(startTime=0.0)
