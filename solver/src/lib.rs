@@ -42,6 +42,7 @@ pub mod setup;
 pub mod shifting;
 pub mod simulation;
 pub mod sleep;
+pub mod solid_cells;
 pub mod solver;
 pub mod spread;
 pub mod validate;

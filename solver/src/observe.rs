@@ -28,6 +28,10 @@ pub struct Observables {
     pub particle_count: usize,
     /// Fluid particles that left the domain (removed).
     pub escaped_particles: usize,
+    /// Fluid steps that would have ended inside a wall or a closed gate and
+    /// were turned back (`solid_cells`), counted over the run; 0 where the
+    /// walls' particles held the fluid on their own.
+    pub blocked_wall_crossings: u64,
     /// Volume that has passed the inlet (m3).
     pub poured_volume_m3: f64,
     /// Volume of the fluid particles (m3).

@@ -15,6 +15,7 @@ use nalgebra::SVector;
 use crate::error::SceneError;
 use crate::particles::{Particles, NO_GATE};
 use crate::scene::{FluidShape, Scene, Solid};
+use crate::solid_cells::SolidCells;
 
 /// What `build` returns.
 #[derive(Debug, Clone)]
@@ -27,6 +28,8 @@ pub struct Built<const D: usize> {
     pub domain_hi: SVector<f64, D>,
     /// Particle ids followed as tracers.
     pub tracer_ids: Vec<u32>,
+    /// The lattice cells inside walls and gates, which fluid must not enter.
+    pub solid: SolidCells<D>,
 }
 
 fn to_vec<const D: usize>(v: &[f64]) -> SVector<f64, D> {
@@ -184,17 +187,23 @@ const REACH: u8 = 8;
 /// Refuse a wall that the fluid can touch but that holds only one lattice
 /// layer there with nothing behind it: no solid point and no space the fluid
 /// can fill. Such a wall's particles miss most of their neighbourhood, so their
-/// number density stays below the free-surface threshold, their pressure is
-/// held at 0 and nothing but the collision guard stops fluid passing through
-/// (measured: `concrete-mps run lflow --spacing 0.07 --end-time 3` lost 1 of
-/// 4 particles through the 0.1 m floor, one layer at that spacing; at 0.06 m,
-/// two layers, none). A thin wall with reachable space on both sides passes:
-/// the L's front wall and gate are one layer at 1/60 m and 24 mm, where the
-/// hard cases and `validate lflow-convergence` run `lflow`, and they hold its
-/// concrete. They do not always hold water: with the gate closed until 3 s,
-/// water (1e-3 Pa s) in the column put one particle through the one-layer gate
-/// at 4 m/s by 0.76 / 0.95 / 1.54 s at 20 mm / 1/60 m / 24 mm, none at 12 mm
-/// (two layers) in 2.9 s (docs/BENCH.md, fifteenth session).
+/// number density stays below the free-surface threshold and their pressure is
+/// held at 0: the wall supports nothing. Before the wall guard
+/// (`solid_cells`) fluid went through it (measured: `concrete-mps run lflow
+/// --spacing 0.07 --end-time 3` lost 1 of 4 particles through the 0.1 m floor,
+/// one layer at that spacing; at 0.06 m, two layers, none). With the guard and
+/// this rule switched off nothing is lost, but the fluid rests on the guard
+/// instead of on a pressure: `lflow` at 0.07 / 0.08 / 0.1 m had 607 / 795 /
+/// 680 steps turned back in 3 s. So the rule stays.
+///
+/// A thin wall with reachable space on both sides passes: the L's front wall
+/// and gate are one layer at 1/60 m and 24 mm, where the hard cases and
+/// `validate lflow-convergence` run `lflow`, and they hold its concrete. They
+/// did not always hold water: with the gate closed until 3 s, water (1e-3 Pa
+/// s) in the column put one particle through the one-layer gate at 4 m/s by
+/// 0.76 / 0.95 / 1.54 s at 20 mm / 1/60 m / 24 mm, none at 12 mm (two layers)
+/// in 2.9 s (docs/BENCH.md, fifteenth session). The wall guard now turns
+/// those steps back (`water_stays_behind_a_closed_one_layer_gate`).
 fn refuse_walls_one_layer_thick<const D: usize>(
     scene: &Scene,
     lat: &Lattice<D>,
@@ -234,7 +243,7 @@ fn refuse_walls_one_layer_thick<const D: usize>(
                 format!("walls[{which}]"),
                 format!(
                     "is one particle layer thick at ({}) m at particle_spacing = {} m, with \
-                     nothing behind it: fluid would pass through it. Make it at least two \
+                     nothing behind it: its particles would hold no pressure. Make it at least two \
                      spacings ({} m) thick there, or use a finer particle_spacing",
                     at.join(", "),
                     crate::limits::number(l0),
@@ -346,6 +355,15 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
     }
 
     refuse_walls_one_layer_thick(scene, &lat, &flags, &face_offsets)?;
+
+    let mut solid = SolidCells::new(l0, lat.lo_index, lat.dims);
+    for (idx, &f) in flags.iter().enumerate() {
+        if f & SOLID != 0 {
+            solid.mark_wall(idx);
+        } else if f & GATE != 0 {
+            solid.mark_gate(idx, gate_of[idx]);
+        }
+    }
 
     // Candidates: solid or gate points within Chebyshev distance `layers_all` of
     // reachable open space (a gate point does not count as open for its own layers).
@@ -468,6 +486,7 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
         domain_lo,
         domain_hi,
         tracer_ids,
+        solid,
     })
 }
 
@@ -529,6 +548,23 @@ mod tests {
             front.iter().all(|x| (x - front[0]).abs() < 1e-12),
             "{front:?}"
         );
+    }
+
+    /// The solid cells of the built L: its floor and front wall always, its
+    /// gate until the gate opens; the column and the trough are open.
+    #[test]
+    fn the_l_solid_cells_hold_its_walls_and_its_gate_until_it_opens() {
+        let scene = Scene::builtin("lflow").unwrap();
+        let b = build::<2>(&scene).unwrap();
+        let at = |x: f64, y: f64| SVector::<f64, 2>::new(x, y);
+        for open in [[false], [true]] {
+            assert!(b.solid.is_inside(&at(0.5, -0.05), &open), "floor");
+            assert!(b.solid.is_inside(&at(0.108, 0.3), &open), "front wall");
+            assert!(!b.solid.is_inside(&at(0.05, 0.1), &open), "column");
+            assert!(!b.solid.is_inside(&at(0.5, 0.05), &open), "trough");
+        }
+        assert!(b.solid.is_inside(&at(0.108, 0.07), &[false]), "closed gate");
+        assert!(!b.solid.is_inside(&at(0.108, 0.07), &[true]), "open gate");
     }
 
     #[test]

@@ -22,6 +22,7 @@ use crate::scene::{Material, ObserveSpec, Scene, SolverSpec, TimeControl};
 use crate::setup;
 use crate::shifting;
 use crate::sleep::{self, Sleep, SleepParams};
+use crate::solid_cells::SolidCells;
 use crate::viscosity;
 
 /// PPE systems with at least this many rows are preconditioned by aggregation
@@ -51,6 +52,7 @@ struct State<const D: usize> {
     inlet: Option<Inlet<D>>,
     observer: Observer,
     escaped: usize,
+    blocked: u64,
     material: Material,
     obs: Observables,
 }
@@ -78,7 +80,11 @@ pub struct Solver<const D: usize> {
     inlet: Option<Inlet<D>>,
     observer: Observer,
     escaped: usize,
+    /// Fluid steps into a wall that [`SolidCells::keep_out`] turned back.
+    blocked: u64,
     obs: Observables,
+    /// The cells fluid must not enter (`solid_cells`).
+    solid: SolidCells<D>,
 
     grid: Grid<D>,
     cells: GroupCells,
@@ -192,7 +198,9 @@ impl<const D: usize> Solver<D> {
             inlet,
             observer: Observer::new(scene.observe.arrival_distances.len()),
             escaped: 0,
+            blocked: 0,
             obs: Observables::default(),
+            solid: built.solid,
             grid,
             cells: GroupCells::default(),
             walls_sorted: false,
@@ -271,6 +279,7 @@ impl<const D: usize> Solver<D> {
                 "sleep (unknown map, scratch)".into(),
                 self.sleep.heap_bytes(),
             ),
+            ("solid cells".into(), self.solid.heap_bytes()),
         ];
         for (k, v) in self.visc_sys.heap_bytes() {
             out.push((format!("viscous: {k}"), v));
@@ -817,6 +826,9 @@ impl<const D: usize> Solver<D> {
             self.shift(dt);
         }
 
+        // 5c. no fluid centre inside a wall or a closed gate
+        self.keep_out_of_walls();
+
         // 6. divergence check: refuse the step, keep the previous state
         let finite = |v: &SVector<f64, D>| v.iter().all(|c| c.is_finite());
         if !(self.u_star.iter().all(finite) && self.x_star[fs..].iter().all(finite)) {
@@ -853,6 +865,28 @@ impl<const D: usize> Solver<D> {
             rest: (t4 - t3).as_secs_f64(),
         };
         Ok(())
+    }
+
+    /// Turns back the fluid steps from the current positions to x* that end
+    /// inside a wall or a closed gate ([`SolidCells::keep_out`]), and counts
+    /// them. One cell lookup per particle where nothing enters a wall.
+    fn keep_out_of_walls(&mut self) {
+        let fs = self.p.fluid_start();
+        let Solver {
+            solid,
+            p,
+            x_star,
+            u_star,
+            gate_open,
+            ..
+        } = self;
+        let mut blocked = 0;
+        for (f, v) in u_star.iter_mut().enumerate() {
+            if solid.keep_out(&p.pos[fs + f], &mut x_star[fs + f], v, gate_open) {
+                blocked += 1;
+            }
+        }
+        self.blocked += blocked;
     }
 
     /// Moves the corrected positions x* by the shifts of the `shifting`
@@ -1028,6 +1062,7 @@ impl<const D: usize> Solver<D> {
             max_speed_m_s: vmax,
             particle_count: nf,
             escaped_particles: self.escaped,
+            blocked_wall_crossings: self.blocked,
             poured_volume_m3: inlet.map(|i| i.poured_volume(l0)).unwrap_or(0.0),
             fluid_volume_m3: nf as f64 * self.particle_volume,
             stopped,
@@ -1119,6 +1154,7 @@ impl<const D: usize> Solver<D> {
             inlet: &self.inlet,
             observer: &self.observer,
             escaped: self.escaped,
+            blocked: self.blocked,
             material: &self.material,
             obs: &self.obs,
         };
@@ -1147,6 +1183,7 @@ impl<const D: usize> Solver<D> {
         self.inlet = st.inlet;
         self.observer = st.observer;
         self.escaped = st.escaped;
+        self.blocked = st.blocked;
         self.rheology = Rheology::of(&st.material);
         self.material = st.material.clone();
         self.obs = st.obs;
@@ -1170,6 +1207,7 @@ struct StateRef<'a, const D: usize> {
     inlet: &'a Option<Inlet<D>>,
     observer: &'a Observer,
     escaped: usize,
+    blocked: u64,
     material: &'a Material,
     obs: &'a Observables,
 }

@@ -873,6 +873,63 @@ fn thin_wall_and_corner_of_the_lflow() {
     assert!(o.flow_distance_m > 0.5, "flow {} m", o.flow_distance_m);
 }
 
+/// Water (1e-3 Pa s) in the L's column with the gate closed until 3 s, at
+/// l0 = 20 mm: the gate and the front wall are one lattice layer with the
+/// trough's open space behind them. Their particles read as free surface and
+/// hold little pressure; before the `solid_cells` guard one water particle
+/// went through the closed gate at about 4 m/s by 0.76 s (five were in the
+/// trough by 2.9 s). Now no fluid reaches the trough side before the gate
+/// opens, and the guard reports that it turned steps back: if that count
+/// drops to 0 after a solver change, this case no longer tests the guard and
+/// needs a harder one.
+#[test]
+fn water_stays_behind_a_closed_one_layer_gate() {
+    let mut s = lflow(0.02);
+    s.gates[0].open_time = 3.0;
+    s.material.yield_stress = 0.0;
+    s.material.plastic_viscosity = 1e-3;
+    s.material.density = 1000.0;
+    s.validate().unwrap();
+    let mut sim = Simulation::from_scene(&s).unwrap();
+    let mut c = Checker::new("water behind the closed gate", &sim);
+    // Water five particles wide rattles at this coarseness: its mechanical
+    // energy rose by 0.33 m g H (the Checker's scale) within the first second
+    // from rest, before any step reached the gate (the noise of water at rest,
+    // issues 2 and 6), which is what threw particles at the gate at 4 m/s.
+    // The energy bound of the other cases is not what this one tests.
+    c.tol = 0.5;
+    let gate_far_face = 0.1 + 1.0 / 60.0;
+    let mut steps = 0;
+    while sim.time() < 1.0 {
+        sim.step().unwrap();
+        steps += 1;
+        if steps % 5 == 0 {
+            c.check(&sim, 0.0);
+        }
+        for p in sim.fluid_particles() {
+            assert!(
+                p.position[0] < gate_far_face,
+                "t = {:.4} s: particle {} at ({:.4}, {:.4}) m went through the closed gate",
+                sim.time(),
+                p.id,
+                p.position[0],
+                p.position[1]
+            );
+        }
+    }
+    let o = sim.observables();
+    eprintln!(
+        "water behind the gate: {} steps turned back, energy growth {:.3} m g H",
+        o.blocked_wall_crossings,
+        c.energy_growth()
+    );
+    assert_eq!(o.escaped_particles, 0);
+    assert!(
+        o.blocked_wall_crossings >= 1,
+        "nothing tried to cross the gate by 1 s: the case no longer exercises the guard"
+    );
+}
+
 // ------------------------------------------------------------------ determinism
 
 /// One thread: the same scene run twice gives the same bits (lflow and a pour).

@@ -399,7 +399,7 @@ def test_pour_rate_past_the_nozzles_limit_is_refused(fmu_slave):
     [
         (1e-300, "particle_spacing"),
         (1e300, "inlet.width"),
-        # channel-pour's end wall (0.1 m) is one lattice layer at 0.055 m: fluid would pass it
+        # channel-pour's end wall (0.1 m) is one lattice layer at 0.055 m: it would hold no pressure
         (0.055, "walls[2]"),
     ],
 )

@@ -57,6 +57,9 @@ pub struct Summary {
     pub max_speed_m_s: f64,
     pub kinetic_energy_j: f64,
     pub escaped_particles: usize,
+    /// Fluid steps into a wall or a closed gate that the solver turned back
+    /// (`solid_cells`); 0 where the wall particles held the fluid on their own.
+    pub blocked_wall_crossings: u64,
     pub initial_particles: usize,
     pub poured_volume_m3: f64,
     /// Particles asleep at the end (`solver.sleep_speed`; 0 when off).

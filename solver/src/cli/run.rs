@@ -197,6 +197,7 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         max_speed_m_s: last.max_speed_m_s,
         kinetic_energy_j: last.kinetic_energy_j,
         escaped_particles: last.escaped_particles,
+        blocked_wall_crossings: last.blocked_wall_crossings,
         initial_particles: initial,
         poured_volume_m3: last.poured_volume_m3,
         sleeping_particles: last.sleeping_particles,
@@ -357,5 +358,6 @@ pub fn report(o: &RunOutcome) {
         println!("{k:<16} {v}");
     }
     println!("escaped          {}", s.escaped_particles);
+    println!("blocked at walls {}", s.blocked_wall_crossings);
     println!("outputs          {}", o.out_dir.display());
 }

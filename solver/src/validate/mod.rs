@@ -212,6 +212,10 @@ impl Meter {
             "escaped_particles",
             sim.observables().escaped_particles as f64,
         );
+        row.put(
+            "blocked_wall_crossings",
+            sim.observables().blocked_wall_crossings as f64,
+        );
     }
 }
 

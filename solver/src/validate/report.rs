@@ -156,6 +156,11 @@ fn extras(r: &Row) -> String {
             out.push(format!("{e:.0} escaped"));
         }
     }
+    if let Some(b) = f("blocked_wall_crossings") {
+        if b > 0.0 {
+            out.push(format!("{b:.0} steps into a wall turned back"));
+        }
+    }
     out.join("; ")
 }
 

@@ -1,0 +1,267 @@
+//! Where fluid must never be: the solid cells of the scene's lattice, and a
+//! guard that keeps a fluid particle's centre out of them (issue 6: "no
+//! particle outside the walls").
+//!
+//! The wall and dummy particles hold fluid back through the pressure and the
+//! collision guard. Where a wall is one lattice layer thick with reachable
+//! space on both sides (the L's front wall and gate at 20 mm, 1/60 m and
+//! 24 mm), that is not always enough: its particles miss half their
+//! neighbourhood, their pressure is low, and water at 4 m/s went through the
+//! closed gate (docs/BENCH.md, fifteenth and sixteenth sessions). The guard is
+//! geometric and does not depend on the particles' pressures: every lattice
+//! point that [`crate::setup`] found inside a wall or a closed gate owns the
+//! cell `[i l0, (i + 1) l0)^D` around it, and a fluid particle whose step ends
+//! deeper than [`MARGIN`] inside the union of those cells is moved back along
+//! the axes that took it in (free slip along the wall; its velocity into the
+//! wall is dropped, as a perfectly inelastic contact).
+//!
+//! The margin keeps the guard out of ordinary contact: a particle resting on a
+//! wall sits about l0 from the wall particles' centres, the collision guard
+//! acts below 0.5 l0, and a point deeper than 0.25 l0 into the cells lies
+//! within 0.36 l0 of a wall particle's centre or between two of them. So in a
+//! run where no fluid enters a wall, the guard changes no bit (the built-in
+//! scenes and validation cases: docs/BENCH.md). A band of cells one layer
+//! thick still has a core 0.5 l0 thick, more than a step moves a particle at
+//! the Courant numbers the time control allows.
+
+use nalgebra::SVector;
+
+/// How deep (in spacings) a particle's centre may enter the solid cells
+/// before the guard moves it back.
+pub const MARGIN: f64 = 0.25;
+
+/// The solid cells of one lattice: walls always, gate cells while their
+/// gate is closed.
+#[derive(Debug, Clone)]
+pub struct SolidCells<const D: usize> {
+    l0: f64,
+    inv_l0: f64,
+    /// Lattice index of the first cell along each axis (cell `c` holds the
+    /// point `(lo_index + c + 1/2) l0`).
+    lo_index: [i64; D],
+    dims: [usize; D],
+    /// One bit per cell: inside a wall.
+    wall: Vec<u64>,
+    /// One bit per cell: inside a gate (which gate: `gate_cells`); empty
+    /// in a scene without gates.
+    gate: Vec<u64>,
+    /// `(cell, gate)` of every gate cell, by cell.
+    gate_cells: Vec<(usize, u16)>,
+}
+
+fn bit(bits: &[u64], i: usize) -> bool {
+    bits.get(i / 64).is_some_and(|w| w >> (i % 64) & 1 == 1)
+}
+
+fn set(bits: &mut [u64], i: usize) {
+    bits[i / 64] |= 1 << (i % 64);
+}
+
+impl<const D: usize> SolidCells<D> {
+    /// An empty map of `dims` cells from lattice index `lo_index`, spacing `l0`.
+    pub fn new(l0: f64, lo_index: [i64; D], dims: [usize; D]) -> Self {
+        let len = dims.iter().product::<usize>();
+        SolidCells {
+            l0,
+            inv_l0: 1.0 / l0,
+            lo_index,
+            dims,
+            wall: vec![0; len.div_ceil(64)],
+            gate: Vec::new(),
+            gate_cells: Vec::new(),
+        }
+    }
+
+    /// Marks cell `flat` (x fastest, as [`crate::setup`] numbers its
+    /// lattice) as a wall's.
+    pub fn mark_wall(&mut self, flat: usize) {
+        set(&mut self.wall, flat);
+    }
+
+    /// Marks cell `flat` as gate `g`'s. Cells must come in ascending order.
+    pub fn mark_gate(&mut self, flat: usize, g: u16) {
+        if self.gate.is_empty() {
+            self.gate = vec![0; self.wall.len()];
+        }
+        set(&mut self.gate, flat);
+        debug_assert!(self.gate_cells.last().is_none_or(|&(c, _)| c < flat));
+        self.gate_cells.push((flat, g));
+    }
+
+    /// Heap bytes (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        crate::mem::vec_bytes(&self.wall)
+            + crate::mem::vec_bytes(&self.gate)
+            + crate::mem::vec_bytes(&self.gate_cells)
+    }
+
+    /// The cell holding `x`, if it lies on the lattice.
+    fn cell(&self, x: &SVector<f64, D>) -> Option<usize> {
+        let mut flat = 0usize;
+        for k in (0..D).rev() {
+            let c = (x[k] * self.inv_l0).floor() as i64 - self.lo_index[k];
+            if c < 0 || c >= self.dims[k] as i64 {
+                return None;
+            }
+            flat = flat * self.dims[k] + c as usize;
+        }
+        Some(flat)
+    }
+
+    fn solid(&self, flat: usize, gate_open: &[bool]) -> bool {
+        if bit(&self.wall, flat) {
+            return true;
+        }
+        if !bit(&self.gate, flat) {
+            return false;
+        }
+        match self.gate_cells.binary_search_by_key(&flat, |e| e.0) {
+            Ok(k) => !gate_open
+                .get(self.gate_cells[k].1 as usize)
+                .copied()
+                .unwrap_or(false),
+            Err(_) => false,
+        }
+    }
+
+    /// Whether `x` lies deeper than [`MARGIN`] spacings inside the solid
+    /// cells: the box of half-width `MARGIN l0` about it is covered by solid
+    /// cells, i.e. the cells of its 2^D corners are all solid (the box is
+    /// narrower than a cell, so those are all the cells it touches).
+    pub fn is_inside(&self, x: &SVector<f64, D>, gate_open: &[bool]) -> bool {
+        if !x.iter().all(|v| v.is_finite()) {
+            return false;
+        }
+        match self.cell(x) {
+            Some(c) if self.solid(c, gate_open) => {}
+            _ => return false,
+        }
+        let m = MARGIN * self.l0;
+        (0..1usize << D).all(|corner| {
+            let y = SVector::<f64, D>::from_fn(|k, _| {
+                if corner >> k & 1 == 1 {
+                    x[k] + m
+                } else {
+                    x[k] - m
+                }
+            });
+            self.cell(&y).is_some_and(|c| self.solid(c, gate_open))
+        })
+    }
+
+    /// Keeps a step from `from` to `to` out of the solid cells: when `to` is
+    /// inside ([`SolidCells::is_inside`]) and `from` is not, the displacement
+    /// is applied one axis at a time, and an axis whose move would end inside
+    /// is dropped, with the velocity component that points that way. Returns
+    /// whether it changed anything.
+    pub fn keep_out(
+        &self,
+        from: &SVector<f64, D>,
+        to: &mut SVector<f64, D>,
+        vel: &mut SVector<f64, D>,
+        gate_open: &[bool],
+    ) -> bool {
+        if !self.is_inside(to, gate_open) || self.is_inside(from, gate_open) {
+            return false;
+        }
+        let mut x = *from;
+        for k in 0..D {
+            let mut y = x;
+            y[k] = to[k];
+            if self.is_inside(&y, gate_open) {
+                if vel[k] * (to[k] - from[k]) > 0.0 {
+                    vel[k] = 0.0;
+                }
+            } else {
+                x = y;
+            }
+        }
+        *to = x;
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    /// 10 x 10 cells of 0.1 m from the origin; a wall one cell thick at
+    /// column 5 (0.5 <= x < 0.6) over rows 0..8, gate 0 over rows 8..10.
+    fn one_layer_wall() -> SolidCells<2> {
+        let mut s = SolidCells::new(0.1, [0, 0], [10, 10]);
+        for row in 0..10 {
+            let flat = row * 10 + 5;
+            if row < 8 {
+                s.mark_wall(flat);
+            } else {
+                s.mark_gate(flat, 0);
+            }
+        }
+        s
+    }
+
+    #[test]
+    fn the_margin_decides_what_is_inside() {
+        let s = one_layer_wall();
+        let closed = [false];
+        // the wall's core, 0.525..0.575 along x
+        assert!(s.is_inside(&Vector2::new(0.55, 0.35), &closed));
+        assert!(s.is_inside(&Vector2::new(0.526, 0.35), &closed));
+        // in the wall's cell but within the margin of its face
+        assert!(!s.is_inside(&Vector2::new(0.52, 0.35), &closed));
+        assert!(!s.is_inside(&Vector2::new(0.58, 0.35), &closed));
+        // between two of its cells: still inside (the cells join)
+        assert!(s.is_inside(&Vector2::new(0.55, 0.4), &closed));
+        // open space, off the lattice, non-finite
+        assert!(!s.is_inside(&Vector2::new(0.3, 0.35), &closed));
+        assert!(!s.is_inside(&Vector2::new(-5.0, 0.35), &closed));
+        assert!(!s.is_inside(&Vector2::new(f64::NAN, 0.35), &closed));
+    }
+
+    #[test]
+    fn a_gate_is_solid_until_it_opens() {
+        let s = one_layer_wall();
+        let x = Vector2::new(0.55, 0.9);
+        assert!(s.is_inside(&x, &[false]));
+        assert!(!s.is_inside(&x, &[true]));
+        // the wall below the gate stays
+        assert!(s.is_inside(&Vector2::new(0.55, 0.5), &[true]));
+    }
+
+    /// A particle stepping into the one-cell wall is stopped at its face
+    /// along x and keeps its motion along y; its velocity into the wall is
+    /// dropped, the one along it kept.
+    #[test]
+    fn a_step_into_the_wall_slides_along_it() {
+        let s = one_layer_wall();
+        let from = Vector2::new(0.49, 0.30);
+        let mut to = Vector2::new(0.55, 0.32);
+        let mut vel = Vector2::new(3.0, 1.0);
+        assert!(s.keep_out(&from, &mut to, &mut vel, &[false]));
+        assert_eq!(to, Vector2::new(0.49, 0.32));
+        assert_eq!(vel, Vector2::new(0.0, 1.0));
+        // a step that stays out is left alone
+        let mut to = Vector2::new(0.51, 0.31);
+        let mut vel = Vector2::new(3.0, 1.0);
+        assert!(!s.keep_out(&from, &mut to, &mut vel, &[false]));
+        assert_eq!(to, Vector2::new(0.51, 0.31));
+        // with the gate open the same step through the gate's rows passes
+        let from = Vector2::new(0.49, 0.90);
+        let mut to = Vector2::new(0.55, 0.90);
+        assert!(!s.keep_out(&from, &mut to, &mut vel, &[true]));
+        assert!(s.keep_out(&from, &mut to, &mut vel, &[false]));
+        assert_eq!(to, from);
+    }
+
+    /// A particle already inside (nothing to go back to) is left where it is.
+    #[test]
+    fn a_particle_already_inside_is_left_alone() {
+        let s = one_layer_wall();
+        let from = Vector2::new(0.55, 0.30);
+        let mut to = Vector2::new(0.56, 0.30);
+        let mut vel = Vector2::new(1.0, 0.0);
+        assert!(!s.keep_out(&from, &mut to, &mut vel, &[false]));
+        assert_eq!(to, Vector2::new(0.56, 0.30));
+    }
+}
