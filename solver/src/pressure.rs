@@ -19,6 +19,21 @@
 //! most [`RAMP_MAX`]), so its pressure falls continuously to zero as n*
 //! approaches beta_s. A larger diagonal keeps the matrix symmetric positive
 //! definite.
+//!
+//! Thin walls: a wall or gate one lattice layer thick with reachable space on
+//! both sides (the L's front wall and gate at 24 mm, 20 mm and 1/60 m, the
+//! reinforcing bars of `formwork-pour`; `SolidCells::is_thin`) has no solid
+//! behind it, so its particles read about 0.6 n0 whatever the fluid does.
+//! The free-surface test would hold them at p = 0 and the fluid beside them
+//! would press into a wall that pushes back with nothing but the collision
+//! guard. Water at rest in the L's column with the gate closed rattled up to
+//! 5.5 m/s that way (kinetic energy up to 7.2 J against 0.024 J beside a
+//! two-layer wall, 20 mm; docs/BENCH.md, sixteenth session). So such a
+//! particle is a Dirichlet row only when no fluid lies within re_n of it, and
+//! its row has no density term (its deficit is not a compression): its
+//! pressure comes from the fluid beside it through the Laplacian and the
+//! velocity divergence, as at a thick wall's surface. Walls two layers thick
+//! or more keep the rules above (no bit of them changes).
 
 use nalgebra::{SMatrix, SVector};
 
@@ -99,6 +114,7 @@ pub fn solve<const D: usize>(
     u_star: &[SVector<f64, D>],
     n_star: &[f64],
     surface: &mut Vec<bool>,
+    thin: &(dyn Fn(&SVector<f64, D>) -> bool + Sync),
     prm: &PpeParams,
     sys: &mut System,
 ) -> SolveStats {
@@ -106,10 +122,21 @@ pub fn solve<const D: usize>(
     let fs = p.fluid_start();
     let rows = p.len() - first;
     let n0 = k.n0_n;
+    let re_n2 = k.re_n * k.re_n;
+    // a thin wall's particle touching fluid: its number density lacks the
+    // solid behind it, not fluid (`SolidCells::is_thin`)
+    let wet_thin = |i: usize| {
+        i < fs
+            && thin(&x[i])
+            && nbr
+                .of(i)
+                .iter()
+                .any(|&j| j as usize >= fs && (x[j as usize] - x[i]).norm_squared() < re_n2)
+    };
     surface.resize(rows, false);
     par::fill(surface, |r| {
         let i = first + r;
-        nbr.of(i).is_empty() || n_star[r] < prm.surface_threshold * n0
+        nbr.of(i).is_empty() || (n_star[r] < prm.surface_threshold * n0 && !wet_thin(i))
     });
     let surface: &[bool] = surface;
     let a = k.laplacian_coefficient();
@@ -162,7 +189,11 @@ pub fn solve<const D: usize>(
             return 0.0;
         }
         let i = first + r;
-        let mut rhs = density_coef * (n_star[r] - n0) / n0;
+        let mut rhs = if i < fs && thin(&x[i]) {
+            0.0
+        } else {
+            density_coef * (n_star[r] - n0) / n0
+        };
         if div_coef != 0.0 {
             let xi = x[i];
             let ui = vel(i);
@@ -330,6 +361,7 @@ mod tests {
             &u,
             &n_star,
             &mut surface,
+            &|_| false,
             &prm,
             &mut sys,
         );

@@ -202,8 +202,10 @@ const REACH: u8 = 8;
 /// did not always hold water: with the gate closed until 3 s, water (1e-3 Pa
 /// s) in the column put one particle through the one-layer gate at 4 m/s by
 /// 0.76 / 0.95 / 1.54 s at 20 mm / 1/60 m / 24 mm, none at 12 mm (two layers)
-/// in 2.9 s (docs/BENCH.md, fifteenth session). The wall guard now turns
-/// those steps back (`water_stays_behind_a_closed_one_layer_gate`).
+/// in 2.9 s (docs/BENCH.md, fifteenth session). Such walls are now marked
+/// thin ([`mark_thin_walls`]): the PPE keeps their pressure where fluid
+/// touches them (`pressure` module doc), and the wall guard (`solid_cells`)
+/// turns back any step into them (`water_stays_behind_a_closed_one_layer_gate`).
 fn refuse_walls_one_layer_thick<const D: usize>(
     scene: &Scene,
     lat: &Lattice<D>,
@@ -253,6 +255,39 @@ fn refuse_walls_one_layer_thick<const D: usize>(
         }
     }
     Ok(())
+}
+
+/// Marks in `solid` the wall and gate points one lattice layer thick with
+/// reachable open space on both sides (a face neighbour of open space whose
+/// next point on the same line is open too): the thin walls that
+/// [`refuse_walls_one_layer_thick`] lets through.
+fn mark_thin_walls<const D: usize>(
+    lat: &Lattice<D>,
+    flags: &[u8],
+    face_offsets: &[[i64; D]],
+    solid: &mut SolidCells<D>,
+) {
+    let open = |f: u8| f & REACH != 0 && f & (SOLID | GATE) == 0;
+    for (idx, &f) in flags.iter().enumerate() {
+        if !open(f) {
+            continue;
+        }
+        let c = lat.coords(idx);
+        for o in face_offsets {
+            let step = |k: i64| {
+                let mut n = [0i64; D];
+                for a in 0..D {
+                    n[a] = c[a] as i64 + k * o[a];
+                }
+                lat.flat(&n)
+            };
+            if let Some(w) = step(1).filter(|&j| flags[j] & (SOLID | GATE) != 0) {
+                if step(2).is_some_and(|j| open(flags[j])) {
+                    solid.mark_thin(w);
+                }
+            }
+        }
+    }
 }
 
 /// Build particles for a scene of dimension D.
@@ -364,6 +399,7 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
             solid.mark_gate(idx, gate_of[idx]);
         }
     }
+    mark_thin_walls(&lat, &flags, &face_offsets, &mut solid);
 
     // Candidates: solid or gate points within Chebyshev distance `layers_all` of
     // reachable open space (a gate point does not count as open for its own layers).
@@ -565,6 +601,24 @@ mod tests {
         }
         assert!(b.solid.is_inside(&at(0.108, 0.07), &[false]), "closed gate");
         assert!(!b.solid.is_inside(&at(0.108, 0.07), &[true]), "open gate");
+    }
+
+    /// At 24 mm the L's front wall and gate are one layer with open space
+    /// on both sides: marked thin, the floor not; at the built-in 8.33 mm
+    /// they are two layers and nothing is thin.
+    #[test]
+    fn one_layer_walls_with_open_space_behind_are_marked_thin() {
+        let mut scene = Scene::builtin("lflow").unwrap();
+        scene.particle_spacing = 0.024;
+        let b = build::<2>(&scene).unwrap();
+        let at = |x: f64, y: f64| SVector::<f64, 2>::new(x, y);
+        assert!(b.solid.is_thin(&at(0.108, 0.3)), "front wall");
+        assert!(b.solid.is_thin(&at(0.108, 0.06)), "gate");
+        assert!(!b.solid.is_thin(&at(0.3, -0.012)), "floor");
+        assert!(!b.solid.is_thin(&at(-0.012, 0.3)), "back wall");
+        let b = build::<2>(&Scene::builtin("lflow").unwrap()).unwrap();
+        let fs = b.particles.fluid_start();
+        assert!(b.particles.pos[..fs].iter().all(|x| !b.solid.is_thin(x)));
     }
 
     #[test]

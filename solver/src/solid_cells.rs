@@ -3,26 +3,31 @@
 //! particle outside the walls").
 //!
 //! The wall and dummy particles hold fluid back through the pressure and the
-//! collision guard. Where a wall is one lattice layer thick with reachable
-//! space on both sides (the L's front wall and gate at 20 mm, 1/60 m and
-//! 24 mm), that is not always enough: its particles miss half their
-//! neighbourhood, their pressure is low, and water at 4 m/s went through the
-//! closed gate (docs/BENCH.md, fifteenth and sixteenth sessions). The guard is
-//! geometric and does not depend on the particles' pressures: every lattice
-//! point that [`crate::setup`] found inside a wall or a closed gate owns the
-//! cell `[i l0, (i + 1) l0)^D` around it, and a fluid particle whose step ends
-//! deeper than [`MARGIN`] inside the union of those cells is moved back along
-//! the axes that took it in (free slip along the wall; its velocity into the
-//! wall is dropped, as a perfectly inelastic contact).
+//! collision guard. Where that fails, fluid goes into or through a wall: a
+//! wall one lattice layer thick with reachable space on both sides (the L's
+//! front wall and gate at 20 mm, 1/60 m and 24 mm) let water at 4 m/s through
+//! the closed gate before the PPE learned to keep such walls' pressure
+//! (`pressure` module doc; docs/BENCH.md, fifteenth and sixteenth sessions);
+//! a lone droplet, whose pressure is 0, rests on a wall through the collision
+//! guard alone. The guard here is geometric and does not depend on
+//! pressures: every lattice point that [`crate::setup`] found inside a wall or
+//! a closed gate owns the cell `[i l0, (i + 1) l0)^D` around it, and a fluid
+//! particle whose step ends deeper than [`MARGIN`] inside the union of those
+//! cells is moved back along the axes that took it in (free slip along the
+//! wall; its velocity into the wall is dropped, as a perfectly inelastic
+//! contact).
 //!
 //! The margin keeps the guard out of ordinary contact: a particle resting on a
 //! wall sits about l0 from the wall particles' centres, the collision guard
 //! acts below 0.5 l0, and a point deeper than 0.25 l0 into the cells lies
 //! within 0.36 l0 of a wall particle's centre or between two of them. So in a
-//! run where no fluid enters a wall, the guard changes no bit (the built-in
-//! scenes and validation cases: docs/BENCH.md). A band of cells one layer
-//! thick still has a core 0.5 l0 thick, more than a step moves a particle at
-//! the Courant numbers the time control allows.
+//! run where no fluid enters a wall, the guard changes no bit: it turned back
+//! no step in any built-in scene's `concrete-mps run` or any validation case
+//! (docs/BENCH.md, sixteenth session). It did act on the built-in dam break
+//! stepped to 2.5 s (109 steps of one droplet sliding along the far wall's
+//! top) and on `formwork-pour` at 0.04 m (2 in 3 s, at the bars). A band of
+//! cells one layer thick still has a core 0.5 l0 thick, more than a step
+//! moves a particle at the Courant numbers the time control allows.
 
 use nalgebra::SVector;
 
@@ -47,6 +52,10 @@ pub struct SolidCells<const D: usize> {
     gate: Vec<u64>,
     /// `(cell, gate)` of every gate cell, by cell.
     gate_cells: Vec<(usize, u16)>,
+    /// One bit per cell: a wall or gate cell one lattice layer thick with
+    /// reachable space on both sides ([`SolidCells::is_thin`]); empty when
+    /// the scene has none.
+    thin: Vec<u64>,
 }
 
 fn bit(bits: &[u64], i: usize) -> bool {
@@ -69,6 +78,7 @@ impl<const D: usize> SolidCells<D> {
             wall: vec![0; len.div_ceil(64)],
             gate: Vec::new(),
             gate_cells: Vec::new(),
+            thin: Vec::new(),
         }
     }
 
@@ -88,11 +98,29 @@ impl<const D: usize> SolidCells<D> {
         self.gate_cells.push((flat, g));
     }
 
+    /// Marks cell `flat` as one layer of a wall or gate with reachable space
+    /// on both sides.
+    pub fn mark_thin(&mut self, flat: usize) {
+        if self.thin.is_empty() {
+            self.thin = vec![0; self.wall.len()];
+        }
+        set(&mut self.thin, flat);
+    }
+
+    /// Whether the wall particle at `x` (a lattice point) is one layer of a
+    /// wall or gate with reachable space on both sides: its number density
+    /// lacks the solid behind it, whatever the fluid does, so the PPE must
+    /// not read it as free surface (`pressure::solve`).
+    pub fn is_thin(&self, x: &SVector<f64, D>) -> bool {
+        !self.thin.is_empty() && self.cell(x).is_some_and(|c| bit(&self.thin, c))
+    }
+
     /// Heap bytes (capacities).
     pub fn heap_bytes(&self) -> usize {
         crate::mem::vec_bytes(&self.wall)
             + crate::mem::vec_bytes(&self.gate)
             + crate::mem::vec_bytes(&self.gate_cells)
+            + crate::mem::vec_bytes(&self.thin)
     }
 
     /// The cell holding `x`, if it lies on the lattice.

@@ -787,6 +787,7 @@ impl<const D: usize> Solver<D> {
             &self.u_star,
             &self.n_star,
             &mut self.surface,
+            &|x| self.solid.is_thin(x),
             &prm,
             &mut self.ppe_sys,
         );
@@ -1295,6 +1296,34 @@ fn permute_range<const D: usize>(p: &mut Particles<D>, base: usize, perm: &[u32]
 mod tests {
     use super::*;
     use crate::linalg::SolveStats;
+
+    /// The wall guard works on the step's own buffers: a fluid particle
+    /// whose x* lies inside the floor goes back to its height, keeps its
+    /// sideways motion and loses its speed into the floor, and the step
+    /// counts it; the others are left alone.
+    #[test]
+    fn the_wall_guard_turns_back_a_step_into_the_floor() {
+        let mut s = stepped("lflow", 1.0 / 60.0, 2);
+        let fs = s.p.fluid_start();
+        let nf = s.p.n_fluid();
+        s.x_star = s.p.pos.clone();
+        s.u_star = vec![SVector::zeros(); nf];
+        // the fluid particle nearest the floor under the column
+        let f = (0..nf)
+            .min_by(|&a, &b| s.p.pos[fs + a][1].total_cmp(&s.p.pos[fs + b][1]))
+            .unwrap();
+        let from = s.p.pos[fs + f];
+        s.x_star[fs + f] = from + SVector::<f64, 2>::new(0.001, -0.02);
+        s.u_star[f] = SVector::<f64, 2>::new(0.5, -3.0);
+        let blocked = s.blocked;
+        s.keep_out_of_walls();
+        assert_eq!(s.blocked, blocked + 1);
+        assert_eq!(s.x_star[fs + f], from + SVector::<f64, 2>::new(0.001, 0.0));
+        assert_eq!(s.u_star[f], SVector::<f64, 2>::new(0.5, 0.0));
+        for g in (0..nf).filter(|&g| g != f) {
+            assert_eq!(s.x_star[fs + g], s.p.pos[fs + g]);
+        }
+    }
 
     /// The built-in scene `name` at spacing `l0`, after `steps` steps.
     fn stepped(name: &str, l0: f64, steps: usize) -> Solver<2> {

@@ -875,13 +875,14 @@ fn thin_wall_and_corner_of_the_lflow() {
 
 /// Water (1e-3 Pa s) in the L's column with the gate closed until 3 s, at
 /// l0 = 20 mm: the gate and the front wall are one lattice layer with the
-/// trough's open space behind them. Their particles read as free surface and
-/// hold little pressure; before the `solid_cells` guard one water particle
-/// went through the closed gate at about 4 m/s by 0.76 s (five were in the
-/// trough by 2.9 s). Now no fluid reaches the trough side before the gate
-/// opens, and the guard reports that it turned steps back: if that count
-/// drops to 0 after a solver change, this case no longer tests the guard and
-/// needs a harder one.
+/// trough's open space behind them. Their particles miss the solid behind
+/// them and used to read as free surface (p = 0): the water pressed into
+/// them, rattled up to 5.5 m/s with up to 7.2 J of kinetic energy in its
+/// first second (0.024 J with a two-layer wall), and one particle went
+/// through the closed gate at 0.76 s. Such thin walls now keep their
+/// pressure where fluid touches them (`pressure::solve`), and the wall
+/// guard (`solid_cells`) stands behind them: the water stays behind the
+/// gate and as quiet as beside a thick wall.
 #[test]
 fn water_stays_behind_a_closed_one_layer_gate() {
     let mut s = lflow(0.02);
@@ -892,20 +893,15 @@ fn water_stays_behind_a_closed_one_layer_gate() {
     s.validate().unwrap();
     let mut sim = Simulation::from_scene(&s).unwrap();
     let mut c = Checker::new("water behind the closed gate", &sim);
-    // Water five particles wide rattles at this coarseness: its mechanical
-    // energy rose by 0.33 m g H (the Checker's scale) within the first second
-    // from rest, before any step reached the gate (the noise of water at rest,
-    // issues 2 and 6), which is what threw particles at the gate at 4 m/s.
-    // The energy bound of the other cases is not what this one tests.
-    c.tol = 0.5;
     let gate_far_face = 0.1 + 1.0 / 60.0;
-    let mut steps = 0;
-    while sim.time() < 1.0 {
+    let (mut steps, mut ke_max) = (0, 0.0f64);
+    while sim.time() < 1.5 {
         sim.step().unwrap();
         steps += 1;
         if steps % 5 == 0 {
             c.check(&sim, 0.0);
         }
+        ke_max = ke_max.max(sim.observables().kinetic_energy_j);
         for p in sim.fluid_particles() {
             assert!(
                 p.position[0] < gate_far_face,
@@ -917,17 +913,17 @@ fn water_stays_behind_a_closed_one_layer_gate() {
             );
         }
     }
+    c.check(&sim, 0.0);
     let o = sim.observables();
     eprintln!(
-        "water behind the gate: {} steps turned back, energy growth {:.3} m g H",
+        "water behind the gate: kinetic energy at most {ke_max:.4} J, {} steps turned back, \
+         energy growth {:.4} m g H",
         o.blocked_wall_crossings,
         c.energy_growth()
     );
     assert_eq!(o.escaped_particles, 0);
-    assert!(
-        o.blocked_wall_crossings >= 1,
-        "nothing tried to cross the gate by 1 s: the case no longer exercises the guard"
-    );
+    // 8.8 J of potential energy above the floor; 0.012 J measured
+    assert!(ke_max < 0.1, "kinetic energy reached {ke_max} J");
 }
 
 // ------------------------------------------------------------------ determinism
