@@ -213,10 +213,48 @@ fn refuse_walls_one_layer_thick<const D: usize>(
     face_offsets: &[[i64; D]],
 ) -> Result<(), SceneError> {
     let l0 = scene.particle_spacing;
-    let open = |f: u8| f & REACH != 0 && f & (SOLID | GATE) == 0;
     let backed = |f: u8| f & (SOLID | GATE | REACH) != 0;
+    visit_face_lines(lat, flags, face_offsets, |wall, beyond| {
+        if flags[wall] & SOLID == 0 || beyond.is_some_and(|j| backed(flags[j])) {
+            return Ok(());
+        }
+        let x = lat.point(&lat.coords(wall));
+        let which = scene
+            .walls
+            .iter()
+            .position(|s| in_solid(&x, s, l0))
+            .unwrap_or(0);
+        let at: Vec<String> = x.iter().map(|v| format!("{v:.4}")).collect();
+        Err(SceneError::invalid(
+            format!("walls[{which}]"),
+            format!(
+                "is one particle layer thick at ({}) m at particle_spacing = {} m, with \
+                 nothing behind it: its particles would hold no pressure. Make it at least two \
+                 spacings ({} m) thick there, or use a finer particle_spacing",
+                at.join(", "),
+                crate::limits::number(l0),
+                crate::limits::number(2.0 * l0)
+            ),
+        ))
+    })
+}
+
+/// A reachable, open lattice point (not inside a wall or a gate).
+fn open_point(f: u8) -> bool {
+    f & REACH != 0 && f & (SOLID | GATE) == 0
+}
+
+/// For every open point and each face direction from it: `visit(next,
+/// beyond)` with the next point on that line and the one after it (None off
+/// the lattice), in lattice order; the first error stops the walk.
+fn visit_face_lines<const D: usize, E>(
+    lat: &Lattice<D>,
+    flags: &[u8],
+    face_offsets: &[[i64; D]],
+    mut visit: impl FnMut(usize, Option<usize>) -> Result<(), E>,
+) -> Result<(), E> {
     for (idx, &f) in flags.iter().enumerate() {
-        if !open(f) {
+        if !open_point(f) {
             continue;
         }
         let c = lat.coords(idx);
@@ -228,30 +266,9 @@ fn refuse_walls_one_layer_thick<const D: usize>(
                 }
                 lat.flat(&n)
             };
-            let Some(wall) = step(1).filter(|&j| flags[j] & SOLID != 0) else {
-                continue;
-            };
-            if step(2).is_some_and(|j| backed(flags[j])) {
-                continue;
+            if let Some(next) = step(1) {
+                visit(next, step(2))?;
             }
-            let x = lat.point(&lat.coords(wall));
-            let which = scene
-                .walls
-                .iter()
-                .position(|s| in_solid(&x, s, l0))
-                .unwrap_or(0);
-            let at: Vec<String> = x.iter().map(|v| format!("{v:.4}")).collect();
-            return Err(SceneError::invalid(
-                format!("walls[{which}]"),
-                format!(
-                    "is one particle layer thick at ({}) m at particle_spacing = {} m, with \
-                     nothing behind it: its particles would hold no pressure. Make it at least two \
-                     spacings ({} m) thick there, or use a finer particle_spacing",
-                    at.join(", "),
-                    crate::limits::number(l0),
-                    crate::limits::number(2.0 * l0)
-                ),
-            ));
         }
     }
     Ok(())
@@ -267,27 +284,14 @@ fn mark_thin_walls<const D: usize>(
     face_offsets: &[[i64; D]],
     solid: &mut SolidCells<D>,
 ) {
-    let open = |f: u8| f & REACH != 0 && f & (SOLID | GATE) == 0;
-    for (idx, &f) in flags.iter().enumerate() {
-        if !open(f) {
-            continue;
-        }
-        let c = lat.coords(idx);
-        for o in face_offsets {
-            let step = |k: i64| {
-                let mut n = [0i64; D];
-                for a in 0..D {
-                    n[a] = c[a] as i64 + k * o[a];
-                }
-                lat.flat(&n)
-            };
-            if let Some(w) = step(1).filter(|&j| flags[j] & (SOLID | GATE) != 0) {
-                if step(2).is_some_and(|j| open(flags[j])) {
-                    solid.mark_thin(w);
-                }
+    let marked: Result<(), std::convert::Infallible> =
+        visit_face_lines(lat, flags, face_offsets, |w, beyond| {
+            if flags[w] & (SOLID | GATE) != 0 && beyond.is_some_and(|j| open_point(flags[j])) {
+                solid.mark_thin(w);
             }
-        }
-    }
+            Ok(())
+        });
+    let Ok(()) = marked;
 }
 
 /// Build particles for a scene of dimension D.
