@@ -32,6 +32,8 @@ pub const VR_FRONT_VELOCITY: u32 = 11;
 pub const VR_PARTICLE_COUNT: u32 = 12;
 pub const VR_STOPPED: u32 = 13;
 pub const VR_SPREAD_DIAMETER: u32 = 14;
+pub const VR_ESCAPED_PARTICLES: u32 = 15;
+pub const VR_BLOCKED_AT_WALLS: u32 = 16;
 
 const fn input(
     name: &'static str,
@@ -207,6 +209,20 @@ pub static VARIABLES: &[Variable] = &[
         VarType::Real,
         Some("m"),
         "Slump-flow spread: twice the mean over 16 sectors of the radial extent of the main body about the scene's observe.spread_center (scene slump-flow); 0 for a scene without a spread centre",
+    ),
+    output(
+        "escaped_particles",
+        VR_ESCAPED_PARTICLES,
+        VarType::Integer,
+        None,
+        "Concrete particles that left the domain since the start (a splash over a wall, or a leak): particle_count plus this is what was poured or placed",
+    ),
+    output(
+        "blocked_at_walls",
+        VR_BLOCKED_AT_WALLS,
+        VarType::Integer,
+        None,
+        "Particle steps into a wall or a closed gate that the solver turned back since the start; 0 where the wall particles held the concrete on their own",
     ),
 ];
 
@@ -476,6 +492,12 @@ impl Model for ConcreteMps {
         match var.vr {
             VR_PARTICLE_COUNT => {
                 Ok(i32::try_from(self.observables().particle_count).unwrap_or(i32::MAX))
+            }
+            VR_ESCAPED_PARTICLES => {
+                Ok(i32::try_from(self.observables().escaped_particles).unwrap_or(i32::MAX))
+            }
+            VR_BLOCKED_AT_WALLS => {
+                Ok(i32::try_from(self.observables().blocked_wall_crossings).unwrap_or(i32::MAX))
             }
             _ => Err(format!("no Integer value for `{}`", var.name)),
         }

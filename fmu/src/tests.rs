@@ -75,6 +75,8 @@ fn variable_table_is_consistent() {
         ("front_velocity", Causality::Output),
         ("particle_count", Causality::Output),
         ("stopped", Causality::Output),
+        ("escaped_particles", Causality::Output),
+        ("blocked_at_walls", Causality::Output),
     ] {
         let v = VARIABLES.iter().find(|v| v.name == name).expect(name);
         assert_eq!(v.causality, causality, "{name}");

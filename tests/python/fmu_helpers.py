@@ -95,7 +95,7 @@ class Slave:
         """Every output, as a tuple (compared bit for bit by the tests)."""
         reals = ["flow_distance", "poured_volume", "unyielded_fraction", "front_velocity"]
         r = self.fmu.getReal([self.vr[n] for n in reals])
-        n = self.fmu.getInteger([self.vr["particle_count"]])
+        n = self.fmu.getInteger([self.vr[k] for k in ("particle_count", "escaped_particles", "blocked_at_walls")])
         b = self.fmu.getBoolean([self.vr["stopped"]])
         return tuple(r) + tuple(n) + tuple(b)
 

@@ -6,6 +6,7 @@ Coarse particle spacing and a few simulated seconds keep the file fast.
 
 import ctypes
 import math
+import pathlib
 import shutil
 import subprocess
 import sys
@@ -25,7 +26,8 @@ RATE = 2.0e-3  # m3/s, the default scene's pour rate
 
 INPUTS = {"pour_rate": "m3/s", "yield_stress": "Pa", "plastic_viscosity": "Pa.s"}
 PARAMETERS = {"density", "scene", "particle_spacing", "beta", "mcap_path"}
-OUTPUTS = {"flow_distance", "poured_volume", "unyielded_fraction", "front_velocity", "particle_count", "stopped", "spread_diameter"}
+OUTPUTS = {"flow_distance", "poured_volume", "unyielded_fraction", "front_velocity", "particle_count", "stopped",
+           "spread_diameter", "escaped_particles", "blocked_at_walls"}
 
 
 @pytest.fixture(scope="session")
@@ -96,6 +98,7 @@ def test_model_description_lists_the_variables(fmu_md, fmu_file, capsys):
         assert v[name].causality == "output"
     assert v["scene"].type == "String" and v["scene"].start == "channel-pour"
     assert v["particle_count"].type == "Integer" and v["stopped"].type == "Boolean"
+    assert v["escaped_particles"].type == "Integer" and v["blocked_at_walls"].type == "Integer"
     assert v["flow_distance"].unit == "m" and v["poured_volume"].unit == "m3"
     units = {u.name for u in fmu_md.unitDefinitions}
     assert {"m", "m3", "m3/s", "m/s", "Pa", "Pa.s", "kg/m3"} <= units
@@ -533,3 +536,24 @@ def test_mcap_path_is_checked(fmu_slave, tmp_path):
     assert counts.get("/concrete/walls") == 1
     assert counts.get("/concrete/particles", 0) >= 10
     assert counts["/concrete/particles"] == counts["/concrete/flow_distance"] == counts["/clock"]
+
+
+def test_escaped_particles_and_particle_count_add_up_to_what_was_placed(fmu_slave, tmp_path):
+    # the built-in dam break with its far wall cut to 5 cm: the water runs over
+    # it, off the end of the floor and out of the domain
+    scene = (pathlib.Path(__file__).resolve().parents[2] / "examples" / "scenes" / "dam-break.toml").read_text()
+    cut = scene.replace("min = [0.584, -0.1]\nmax = [0.684, 0.5]", "min = [0.584, -0.1]\nmax = [0.684, 0.05]")
+    assert cut != scene
+    path = tmp_path / "dam-break-low-wall.toml"
+    path.write_text(cut)
+    s = fmu_slave()
+    s.init(scene=str(path), particle_spacing=0.0146, pour_rate=0.0, yield_stress=0.0, plastic_viscosity=1e-3,
+           density=1000.0)
+    count, escaped, blocked = (s.vr[n] for n in ("particle_count", "escaped_particles", "blocked_at_walls"))
+    n0, e0, b0 = s.fmu.getInteger([count, escaped, blocked])
+    assert n0 == 200 and e0 == 0 and b0 == 0
+    s.advance(1.5, 0.1)
+    n, e, b = s.fmu.getInteger([count, escaped, blocked])
+    assert e > 0, "nothing left over the low wall"
+    assert n + e == n0, (n, e, n0)
+    assert b >= 0

@@ -59,7 +59,8 @@ REAL_OUTPUTS = {
     8: "flow_distance", 9: "poured_volume", 10: "unyielded_fraction", 11: "front_velocity", 14: "spread_diameter",
 }
 VR_SCENE, VR_MCAP, VR_COUNT, VR_STOPPED = 6, 7, 12, 13
-BAD_VRS = [15, 99, 1000, 2**31 - 1, 2**32 - 1]
+INTEGER_OUTPUTS = {VR_COUNT: "particle_count", 15: "escaped_particles", 16: "blocked_at_walls"}
+BAD_VRS = [17, 99, 1000, 2**31 - 1, 2**32 - 1]
 
 NASTY_REALS = [
     float("nan"), float("inf"), float("-inf"), -1.0, -0.0, 0.0, 1e308, -1e308, 5e-324, 1e-300, 1e300,
@@ -189,7 +190,7 @@ def child(unzipdir, seed, length, tmpdir):
             vrs = [rng.choice(BAD_VRS)] if bad else rng.sample(list(REAL_INPUTS) + list(REAL_OUTPUTS), 3)
             fn = inst.s.fmu.getReal
         elif which == "integer":
-            vrs = [rng.choice(BAD_VRS + [0])] if bad else [VR_COUNT]
+            vrs = [rng.choice(BAD_VRS + [0])] if bad else list(INTEGER_OUTPUTS)
             fn = inst.s.fmu.getInteger
         elif which == "boolean":
             vrs = [rng.choice(BAD_VRS + [0])] if bad else [VR_STOPPED]
@@ -218,7 +219,7 @@ def child(unzipdir, seed, length, tmpdir):
                 val = rng.choice(["", os.path.join(tmpdir, f"run{seed}.mcap"), "/nonexistent/dir/x.mcap", "/proc/x.mcap"])
             st, _, texts = call(inst, "setString", inst.s.fmu.setString, [vr], [val])
         elif r < 0.8:
-            vr = rng.choice([VR_COUNT, 0] + BAD_VRS)
+            vr = rng.choice(list(INTEGER_OUTPUTS) + [0] + BAD_VRS)
             st, _, texts = call(inst, "setInteger", inst.s.fmu.setInteger, [vr], [rng.choice([0, -1, 2**31 - 1])])
             if kind is not False and st == 0:
                 problems.append(f"setInteger({vr}) accepted (the FMU has no Integer input)")
@@ -436,8 +437,8 @@ def test_value_reference_table_matches_the_model_description(unzipdir):
 
     md = read_model_description(os.path.join(unzipdir, "modelDescription.xml"))
     by_vr = {v.valueReference: v.name for v in md.modelVariables}
-    expected = {**REAL_INPUTS, **REAL_OUTPUTS, VR_SCENE: "scene", VR_MCAP: "mcap_path",
-                VR_COUNT: "particle_count", VR_STOPPED: "stopped"}
+    expected = {**REAL_INPUTS, **REAL_OUTPUTS, **INTEGER_OUTPUTS, VR_SCENE: "scene", VR_MCAP: "mcap_path",
+                VR_STOPPED: "stopped"}
     assert by_vr == expected
     assert not set(BAD_VRS) & set(by_vr)
 
