@@ -11,13 +11,13 @@ use crate::{Observables, ParticleState, Simulation};
 #[derive(Debug, Clone, Copy)]
 pub struct SeriesRow(pub Observables);
 
-pub const SERIES_HEADER: &str = "time_s,flow_distance_m,front_position_m,front_velocity_m_s,unyielded_fraction,kinetic_energy_j,max_speed_m_s,dt_s,ppe_iterations,viscosity_iterations,particle_count,escaped_particles,poured_volume_m3,sleeping_particles";
+pub const SERIES_HEADER: &str = "time_s,flow_distance_m,front_position_m,front_velocity_m_s,unyielded_fraction,kinetic_energy_j,max_speed_m_s,dt_s,ppe_iterations,viscosity_iterations,particle_count,escaped_particles,poured_volume_m3,sleeping_particles,blocked_wall_crossings";
 
 impl SeriesRow {
     pub fn csv(&self) -> String {
         let o = &self.0;
         format!(
-            "{:.6},{:.6},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.3e},{},{},{},{},{:.6e},{}",
+            "{:.6},{:.6},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.3e},{},{},{},{},{:.6e},{},{}",
             o.time_s,
             o.flow_distance_m,
             o.front_position_m,
@@ -31,7 +31,8 @@ impl SeriesRow {
             o.particle_count,
             o.escaped_particles,
             o.poured_volume_m3,
-            o.sleeping_particles
+            o.sleeping_particles,
+            o.blocked_wall_crossings
         )
     }
 }
