@@ -56,6 +56,7 @@ class Slave:
 
         addLoggerProxy(byref(self._callbacks))
         self.fmu.instantiate(callbacks=self._callbacks)
+        self.freed = False
         self.time = 0.0
 
     def _log(self, env, instance_name, status, category, message):
@@ -103,7 +104,12 @@ class Slave:
         return self.fmu.getReal([self.vr[name]])[0]
 
     def free(self):
-        self.fmu.freeInstance()
+        """fmi2FreeInstance, once: fmpy's freeInstance also unloads the library, so a
+        second call (a test that frees early, then the fixture) would call into
+        unmapped code and crash the interpreter, not the FMU."""
+        if not self.freed:
+            self.freed = True
+            self.fmu.freeInstance()
 
 
 def integral_of_recorded_rate(result):
