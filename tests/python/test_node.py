@@ -4,6 +4,7 @@ Every test runs its DDS processes in a private network namespace with only
 loopback (see node_helpers.in_netns); nothing leaves the machine.
 """
 
+import json
 import math
 import re
 import statistics
@@ -51,6 +52,10 @@ def test_particles_reach_a_cyclone_subscriber(tmp_path):
     assert len(r["flow"]) == 6 and all(math.isfinite(v) and v >= 0 for v in r["flow"])
     assert r["flow"] == sorted(r["flow"]), "flow distance never decreases"
     assert r["clock"] == [c["stamp_ns"] for c in clouds]
+    # the run's summary line (stdout) says what was lost: nothing, in this tank
+    summary = json.loads(r["node_stdout"].strip().splitlines()[-1])
+    assert summary["escaped_particles"] == 0 and summary["blocked_at_walls"] == 0, summary
+    assert summary["frames"] == 6
     lat = [c["latency_ms"] for c in clouds]
     print(f"publish->receive latency over loopback: median {statistics.median(lat):.2f} ms, max {max(lat):.2f} ms "
           f"({n} points)")
