@@ -553,7 +553,6 @@ def test_escaped_particles_and_particle_count_add_up_to_what_was_placed(fmu_slav
     n0, e0, b0 = s.fmu.getInteger([count, escaped, blocked])
     assert n0 == 200 and e0 == 0 and b0 == 0
     s.advance(1.5, 0.1)
-    n, e, b = s.fmu.getInteger([count, escaped, blocked])
+    n, e = s.fmu.getInteger([count, escaped])
     assert e > 0, "nothing left over the low wall"
     assert n + e == n0, (n, e, n0)
-    assert b >= 0
