@@ -489,18 +489,15 @@ impl Model for ConcreteMps {
     }
 
     fn get_integer(&self, var: &Variable) -> Result<i32, String> {
-        match var.vr {
-            VR_PARTICLE_COUNT => {
-                Ok(i32::try_from(self.observables().particle_count).unwrap_or(i32::MAX))
-            }
-            VR_ESCAPED_PARTICLES => {
-                Ok(i32::try_from(self.observables().escaped_particles).unwrap_or(i32::MAX))
-            }
-            VR_BLOCKED_AT_WALLS => {
-                Ok(i32::try_from(self.observables().blocked_wall_crossings).unwrap_or(i32::MAX))
-            }
-            _ => Err(format!("no Integer value for `{}`", var.name)),
-        }
+        let o = self.observables();
+        let count = match var.vr {
+            VR_PARTICLE_COUNT => o.particle_count as u64,
+            VR_ESCAPED_PARTICLES => o.escaped_particles as u64,
+            VR_BLOCKED_AT_WALLS => o.blocked_wall_crossings,
+            _ => return Err(format!("no Integer value for `{}`", var.name)),
+        };
+        // a count past fmi2Integer's range reads as its largest value
+        Ok(i32::try_from(count).unwrap_or(i32::MAX))
     }
 
     fn get_boolean(&self, var: &Variable) -> Result<bool, String> {

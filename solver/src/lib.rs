@@ -26,6 +26,7 @@ pub mod cli;
 pub mod error;
 pub mod inlet;
 pub mod kernel;
+pub mod lattice;
 pub mod limits;
 pub mod linalg;
 pub mod mem;

@@ -13,6 +13,7 @@ use std::collections::VecDeque;
 use nalgebra::SVector;
 
 use crate::error::SceneError;
+use crate::lattice::Lattice;
 use crate::particles::{Particles, NO_GATE};
 use crate::scene::{FluidShape, Scene, Solid};
 use crate::solid_cells::SolidCells;
@@ -99,86 +100,6 @@ fn in_fluid_shape<const D: usize>(x: &SVector<f64, D>, f: &FluidShape) -> bool {
     (x - (a + ab * t)).norm() < r
 }
 
-/// A regular lattice of points `(i + 0.5) l0` covering a box.
-struct Lattice<const D: usize> {
-    l0: f64,
-    lo_index: [i64; D],
-    dims: [usize; D],
-    len: usize,
-}
-
-impl<const D: usize> Lattice<D> {
-    fn new(lo: &[f64], hi: &[f64], l0: f64) -> Self {
-        let mut lo_index = [0i64; D];
-        let mut dims = [0usize; D];
-        let mut len = 1usize;
-        for k in 0..D {
-            let a = (lo[k] / l0 - 0.5).floor() as i64;
-            let b = (hi[k] / l0 - 0.5).ceil() as i64;
-            lo_index[k] = a;
-            dims[k] = (b - a + 1).max(1) as usize;
-            len = len.saturating_mul(dims[k]);
-        }
-        Lattice {
-            l0,
-            lo_index,
-            dims,
-            len,
-        }
-    }
-
-    fn coords(&self, mut flat: usize) -> [usize; D] {
-        let mut c = [0usize; D];
-        for k in 0..D {
-            c[k] = flat % self.dims[k];
-            flat /= self.dims[k];
-        }
-        c
-    }
-
-    fn flat(&self, c: &[i64; D]) -> Option<usize> {
-        let mut idx = 0usize;
-        for k in (0..D).rev() {
-            if c[k] < 0 || c[k] >= self.dims[k] as i64 {
-                return None;
-            }
-            idx = idx * self.dims[k] + c[k] as usize;
-        }
-        Some(idx)
-    }
-
-    fn point(&self, c: &[usize; D]) -> SVector<f64, D> {
-        SVector::<f64, D>::from_fn(|k, _| ((self.lo_index[k] + c[k] as i64) as f64 + 0.5) * self.l0)
-    }
-
-    fn nearest(&self, x: &SVector<f64, D>) -> Option<usize> {
-        let mut c = [0i64; D];
-        for k in 0..D {
-            c[k] = (x[k] / self.l0 - 0.5).round() as i64 - self.lo_index[k];
-        }
-        self.flat(&c)
-    }
-
-    /// All offsets with Chebyshev norm <= r (excluding zero).
-    fn offsets(r: i64) -> Vec<[i64; D]> {
-        let side = (2 * r + 1) as usize;
-        let total = side.pow(D as u32);
-        let mut out = Vec::with_capacity(total);
-        for m in 0..total {
-            let mut rem = m;
-            let mut o = [0i64; D];
-            for k in 0..D {
-                o[k] = (rem % side) as i64 - r;
-                rem /= side;
-            }
-            if o.iter().any(|v| *v != 0) {
-                out.push(o);
-            }
-        }
-        out
-    }
-}
-
 const SOLID: u8 = 1;
 const GATE: u8 = 2;
 const FLUID: u8 = 4;
@@ -203,58 +124,23 @@ const REACH: u8 = 8;
 /// s) in the column put one particle through the one-layer gate at 4 m/s by
 /// 0.76 / 0.95 / 1.54 s at 20 mm / 1/60 m / 24 mm, none at 12 mm (two layers)
 /// in 2.9 s (docs/BENCH.md, fifteenth session). Such walls are now marked
-/// thin ([`mark_thin_walls`]): the PPE keeps their pressure where fluid
-/// touches them (`pressure` module doc), and the wall guard (`solid_cells`)
-/// turns back any step into them (`water_stays_behind_a_closed_one_layer_gate`).
-fn refuse_walls_one_layer_thick<const D: usize>(
+/// thin in `solid` (a wall or gate point between two open points on one
+/// line): the PPE keeps their pressure where fluid touches them (`pressure`
+/// module doc), and the wall guard (`solid_cells`) turns back any step into
+/// them (`water_stays_behind_a_closed_one_layer_gate`). The refusal and the
+/// marking are one walk over the lattice.
+fn refuse_or_mark_one_layer_walls<const D: usize>(
     scene: &Scene,
     lat: &Lattice<D>,
     flags: &[u8],
     face_offsets: &[[i64; D]],
+    solid: &mut SolidCells<D>,
 ) -> Result<(), SceneError> {
     let l0 = scene.particle_spacing;
+    let open = |f: u8| f & REACH != 0 && f & (SOLID | GATE) == 0;
     let backed = |f: u8| f & (SOLID | GATE | REACH) != 0;
-    visit_face_lines(lat, flags, face_offsets, |wall, beyond| {
-        if flags[wall] & SOLID == 0 || beyond.is_some_and(|j| backed(flags[j])) {
-            return Ok(());
-        }
-        let x = lat.point(&lat.coords(wall));
-        let which = scene
-            .walls
-            .iter()
-            .position(|s| in_solid(&x, s, l0))
-            .unwrap_or(0);
-        let at: Vec<String> = x.iter().map(|v| format!("{v:.4}")).collect();
-        Err(SceneError::invalid(
-            format!("walls[{which}]"),
-            format!(
-                "is one particle layer thick at ({}) m at particle_spacing = {} m, with \
-                 nothing behind it: its particles would hold no pressure. Make it at least two \
-                 spacings ({} m) thick there, or use a finer particle_spacing",
-                at.join(", "),
-                crate::limits::number(l0),
-                crate::limits::number(2.0 * l0)
-            ),
-        ))
-    })
-}
-
-/// A reachable, open lattice point (not inside a wall or a gate).
-fn open_point(f: u8) -> bool {
-    f & REACH != 0 && f & (SOLID | GATE) == 0
-}
-
-/// For every open point and each face direction from it: `visit(next,
-/// beyond)` with the next point on that line and the one after it (None off
-/// the lattice), in lattice order; the first error stops the walk.
-fn visit_face_lines<const D: usize, E>(
-    lat: &Lattice<D>,
-    flags: &[u8],
-    face_offsets: &[[i64; D]],
-    mut visit: impl FnMut(usize, Option<usize>) -> Result<(), E>,
-) -> Result<(), E> {
     for (idx, &f) in flags.iter().enumerate() {
-        if !open_point(f) {
+        if !open(f) {
             continue;
         }
         let c = lat.coords(idx);
@@ -266,32 +152,38 @@ fn visit_face_lines<const D: usize, E>(
                 }
                 lat.flat(&n)
             };
-            if let Some(next) = step(1) {
-                visit(next, step(2))?;
+            let Some(wall) = step(1).filter(|&j| flags[j] & (SOLID | GATE) != 0) else {
+                continue;
+            };
+            let beyond = step(2).map(|j| flags[j]);
+            if beyond.is_some_and(open) {
+                solid.mark_thin(wall);
+                continue;
             }
+            if flags[wall] & SOLID == 0 || beyond.is_some_and(backed) {
+                continue;
+            }
+            let x = lat.point(&lat.coords(wall));
+            let which = scene
+                .walls
+                .iter()
+                .position(|s| in_solid(&x, s, l0))
+                .unwrap_or(0);
+            let at: Vec<String> = x.iter().map(|v| format!("{v:.4}")).collect();
+            return Err(SceneError::invalid(
+                format!("walls[{which}]"),
+                format!(
+                    "is one particle layer thick at ({}) m at particle_spacing = {} m, with \
+                     nothing behind it: its particles would hold no pressure. Make it at least two \
+                     spacings ({} m) thick there, or use a finer particle_spacing",
+                    at.join(", "),
+                    crate::limits::number(l0),
+                    crate::limits::number(2.0 * l0)
+                ),
+            ));
         }
     }
     Ok(())
-}
-
-/// Marks in `solid` the wall and gate points one lattice layer thick with
-/// reachable open space on both sides (a face neighbour of open space whose
-/// next point on the same line is open too): the thin walls that
-/// [`refuse_walls_one_layer_thick`] lets through.
-fn mark_thin_walls<const D: usize>(
-    lat: &Lattice<D>,
-    flags: &[u8],
-    face_offsets: &[[i64; D]],
-    solid: &mut SolidCells<D>,
-) {
-    let marked: Result<(), std::convert::Infallible> =
-        visit_face_lines(lat, flags, face_offsets, |w, beyond| {
-            if flags[w] & (SOLID | GATE) != 0 && beyond.is_some_and(|j| open_point(flags[j])) {
-                solid.mark_thin(w);
-            }
-            Ok(())
-        });
-    let Ok(()) = marked;
 }
 
 /// Build particles for a scene of dimension D.
@@ -393,9 +285,7 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
         }
     }
 
-    refuse_walls_one_layer_thick(scene, &lat, &flags, &face_offsets)?;
-
-    let mut solid = SolidCells::new(l0, lat.lo_index, lat.dims);
+    let mut solid = SolidCells::new(lat.clone());
     for (idx, &f) in flags.iter().enumerate() {
         if f & SOLID != 0 {
             solid.mark_wall(idx);
@@ -403,7 +293,7 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Built<D>, SceneError> {
             solid.mark_gate(idx, gate_of[idx]);
         }
     }
-    mark_thin_walls(&lat, &flags, &face_offsets, &mut solid);
+    refuse_or_mark_one_layer_walls(scene, &lat, &flags, &face_offsets, &mut solid)?;
 
     // Candidates: solid or gate points within Chebyshev distance `layers_all` of
     // reachable open space (a gate point does not count as open for its own layers).

@@ -26,10 +26,13 @@
 //! (docs/BENCH.md, sixteenth session). It did act on the built-in dam break
 //! stepped to 2.5 s (109 steps of one droplet sliding along the far wall's
 //! top) and on `formwork-pour` at 0.04 m (2 in 3 s, at the bars). A band of
-//! cells one layer thick still has a core 0.5 l0 thick, more than a step
-//! moves a particle at the Courant numbers the time control allows.
+//! cells one layer thick still has an inside 0.5 l0 thick, and the guard
+//! tests a step's path at points at most 0.25 l0 apart, so a long step (the
+//! time control allows Courant numbers up to 1) cannot jump over it.
 
 use nalgebra::SVector;
+
+use crate::lattice::Lattice;
 
 /// How deep (in spacings) a particle's centre may enter the solid cells
 /// before the guard moves it back.
@@ -39,12 +42,8 @@ pub const MARGIN: f64 = 0.25;
 /// gate is closed.
 #[derive(Debug, Clone)]
 pub struct SolidCells<const D: usize> {
-    l0: f64,
-    inv_l0: f64,
-    /// Lattice index of the first cell along each axis (cell `c` holds the
-    /// point `(lo_index + c + 1/2) l0`).
-    lo_index: [i64; D],
-    dims: [usize; D],
+    /// The scene's lattice: one cell per point.
+    lattice: Lattice<D>,
     /// One bit per cell: inside a wall.
     wall: Vec<u64>,
     /// One bit per cell: inside a gate (which gate: `gate_cells`); empty
@@ -67,23 +66,19 @@ fn set(bits: &mut [u64], i: usize) {
 }
 
 impl<const D: usize> SolidCells<D> {
-    /// An empty map of `dims` cells from lattice index `lo_index`, spacing `l0`.
-    pub fn new(l0: f64, lo_index: [i64; D], dims: [usize; D]) -> Self {
-        let len = dims.iter().product::<usize>();
+    /// No solid cell yet on `lattice`.
+    pub fn new(lattice: Lattice<D>) -> Self {
+        let words = lattice.len.div_ceil(64);
         SolidCells {
-            l0,
-            inv_l0: 1.0 / l0,
-            lo_index,
-            dims,
-            wall: vec![0; len.div_ceil(64)],
+            lattice,
+            wall: vec![0; words],
             gate: Vec::new(),
             gate_cells: Vec::new(),
             thin: Vec::new(),
         }
     }
 
-    /// Marks cell `flat` (x fastest, as [`crate::setup`] numbers its
-    /// lattice) as a wall's.
+    /// Marks cell `flat` (the lattice's numbering) as a wall's.
     pub fn mark_wall(&mut self, flat: usize) {
         set(&mut self.wall, flat);
     }
@@ -125,15 +120,7 @@ impl<const D: usize> SolidCells<D> {
 
     /// The cell holding `x`, if it lies on the lattice.
     fn cell(&self, x: &SVector<f64, D>) -> Option<usize> {
-        let mut flat = 0usize;
-        for k in (0..D).rev() {
-            let c = (x[k] * self.inv_l0).floor() as i64 - self.lo_index[k];
-            if c < 0 || c >= self.dims[k] as i64 {
-                return None;
-            }
-            flat = flat * self.dims[k] + c as usize;
-        }
-        Some(flat)
+        self.lattice.cell_of(x)
     }
 
     fn solid(&self, flat: usize, gate_open: &[bool]) -> bool {
@@ -164,7 +151,7 @@ impl<const D: usize> SolidCells<D> {
             Some(c) if self.solid(c, gate_open) => {}
             _ => return false,
         }
-        let m = MARGIN * self.l0;
+        let m = MARGIN * self.lattice.l0;
         (0..1usize << D).all(|corner| {
             let y = SVector::<f64, D>::from_fn(|k, _| {
                 if corner >> k & 1 == 1 {
@@ -177,10 +164,32 @@ impl<const D: usize> SolidCells<D> {
         })
     }
 
-    /// Keeps a step from `from` to `to` out of the solid cells: when `to` is
-    /// inside ([`SolidCells::is_inside`]) and `from` is not, the displacement
-    /// is applied one axis at a time, and an axis whose move would end inside
-    /// is dropped, with the velocity component that points that way. Returns
+    /// Whether the straight path from `a` to `b` (excluding `a`) enters the
+    /// inside ([`SolidCells::is_inside`]): tested at `b` and at points at
+    /// most [`MARGIN`] l0 apart before it. The inside of a band of cells one
+    /// layer thick is 0.5 l0 thick, so a step that crosses it has more than
+    /// 0.5 l0 of its path in it; the time control lets a particle move up to
+    /// about one spacing per step (Courant numbers up to 1), and a short step
+    /// (the common one) costs one test.
+    fn enters(&self, a: &SVector<f64, D>, b: &SVector<f64, D>, gate_open: &[bool]) -> bool {
+        if self.is_inside(b, gate_open) {
+            return true;
+        }
+        let h = MARGIN * self.lattice.l0;
+        let len2 = (b - a).norm_squared();
+        if len2.is_nan() || len2 <= h * h {
+            return false;
+        }
+        // a finite step: the time control bounds it (a non-finite one is
+        // refused by the step after the guard)
+        let n = (len2.sqrt() / h).ceil().min(1e6) as usize;
+        (1..n).any(|k| self.is_inside(&(a + (b - a) * (k as f64 / n as f64)), gate_open))
+    }
+
+    /// Keeps a step from `from` to `to` out of the solid cells: when its path
+    /// enters the inside (`enters`) and `from` is not inside, the displacement
+    /// is applied one axis at a time, and an axis whose move would enter is
+    /// dropped, with the velocity component that points that way. Returns
     /// whether it changed anything.
     pub fn keep_out(
         &self,
@@ -189,14 +198,14 @@ impl<const D: usize> SolidCells<D> {
         vel: &mut SVector<f64, D>,
         gate_open: &[bool],
     ) -> bool {
-        if !self.is_inside(to, gate_open) || self.is_inside(from, gate_open) {
+        if !self.enters(from, to, gate_open) || self.is_inside(from, gate_open) {
             return false;
         }
         let mut x = *from;
         for k in 0..D {
             let mut y = x;
             y[k] = to[k];
-            if self.is_inside(&y, gate_open) {
+            if self.enters(&x, &y, gate_open) {
                 if vel[k] * (to[k] - from[k]) > 0.0 {
                     vel[k] = 0.0;
                 }
@@ -217,7 +226,10 @@ mod tests {
     /// 10 x 10 cells of 0.1 m from the origin; a wall one cell thick at
     /// column 5 (0.5 <= x < 0.6) over rows 0..8, gate 0 over rows 8..10.
     fn one_layer_wall() -> SolidCells<2> {
-        let mut s = SolidCells::new(0.1, [0, 0], [10, 10]);
+        // points 0.05 .. 0.95 m: cell index = floor(x / 0.1)
+        let lattice = Lattice::new(&[0.05, 0.05], &[0.95, 0.95], 0.1);
+        assert_eq!((lattice.lo_index, lattice.dims), ([0, 0], [10, 10]));
+        let mut s = SolidCells::new(lattice);
         for row in 0..10 {
             let flat = row * 10 + 5;
             if row < 8 {
@@ -280,6 +292,21 @@ mod tests {
         assert!(!s.keep_out(&from, &mut to, &mut vel, &[true]));
         assert!(s.keep_out(&from, &mut to, &mut vel, &[false]));
         assert_eq!(to, from);
+    }
+
+    /// A step long enough to jump over the wall's inside (0.9 l0 from just
+    /// before its face to just after it, both ends outside) is turned back
+    /// too: the guard tests the path, not only where it ends.
+    #[test]
+    fn a_long_step_across_the_wall_is_turned_back() {
+        let s = one_layer_wall();
+        let from = Vector2::new(0.515, 0.30);
+        let mut to = Vector2::new(0.605, 0.30);
+        assert!(!s.is_inside(&from, &[false]) && !s.is_inside(&to, &[false]));
+        let mut vel = Vector2::new(50.0, 0.0);
+        assert!(s.keep_out(&from, &mut to, &mut vel, &[false]));
+        assert_eq!(to, from);
+        assert_eq!(vel, Vector2::new(0.0, 0.0));
     }
 
     /// A particle already inside (nothing to go back to) is left where it is.

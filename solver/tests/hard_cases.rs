@@ -922,7 +922,8 @@ fn water_stays_behind_a_closed_one_layer_gate() {
         c.energy_growth()
     );
     assert_eq!(o.escaped_particles, 0);
-    // 8.8 J of potential energy above the floor; 0.012 J measured
+    // 8.8 J of potential energy above the floor; 0.0139 J measured (7.2 J within the
+    // first second before thin walls kept their pressure)
     assert!(ke_max < 0.1, "kinetic energy reached {ke_max} J");
 }
 
