@@ -374,7 +374,21 @@ impl Multigrid {
                     if self.aggs.len() <= l {
                         self.aggs.push(Aggregation::default());
                     }
-                    let nc = self.aggs[l].build(al);
+                    // Every level above COARSE_MAX rows needs its smoother,
+                    // whatever the aggregation finds. The aggregation is
+                    // serial and the factor parallel by blocks, and neither
+                    // reads the other, so they run side by side: two threads
+                    // overlap them (issue 7: the serial aggregation was about
+                    // 4.5 % of a 1e4 dam-break step's instructions), one
+                    // thread runs them in turn. Each keeps its own bits.
+                    let agg = &mut self.aggs[l];
+                    let sm = Self::smoother_mut(&mut self.smoothers, l, level0);
+                    let nc = if n < par::SERIAL_BELOW {
+                        sm.refactor(al);
+                        agg.build(al)
+                    } else {
+                        rayon::join(|| agg.build(al), || sm.refactor(al)).0
+                    };
                     if nc == 0 || nc as f64 > MIN_REDUCTION * n as f64 {
                         (n, None)
                     } else {
@@ -393,8 +407,8 @@ impl Multigrid {
             match next {
                 None if n > COARSE_MAX => {
                     // A dense factor of n rows costs n^3 / 3: with a stalled
-                    // coarsening at 2e4 rows that was minutes per step.
-                    Self::smoother_mut(&mut self.smoothers, l, level0).refactor(al);
+                    // coarsening at 2e4 rows that was minutes per step. The
+                    // smoother, factored above, solves this level instead.
                     self.coarsest_by_smoother = true;
                     self.levels = l + 1;
                     self.size_w_cycle_buffers(rows);
@@ -408,7 +422,6 @@ impl Multigrid {
                     return;
                 }
                 Some(nc) => {
-                    Self::smoother_mut(&mut self.smoothers, l, level0).refactor(al);
                     if self.coarse.len() <= l {
                         self.coarse.push(Csr::default());
                     }
