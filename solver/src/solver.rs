@@ -936,6 +936,12 @@ impl<const D: usize> Solver<D> {
         let nf = self.p.n_fluid();
         let first = self.p.n_dummy;
         let dc = self.spec.collision_distance * self.kernel.l0;
+        // Most pairs of the list lie far beyond dc: a test on the squared
+        // distance skips them without a square root (issue 7: the guard runs
+        // twice per step over the whole list). The bound is a little above
+        // dc^2, so every pair it passes gets the exact test `r >= dc` below
+        // and the result keeps its bits.
+        let dc2_above = dc * dc * (1.0 + 1e-12);
         let e = self.spec.restitution;
         let nbr = &self.nbr;
         let (pos, vel) = (&self.x_star, &self.u_star);
@@ -951,7 +957,11 @@ impl<const D: usize> Solver<D> {
                     continue;
                 }
                 let d = pos[j] - pos[i];
-                let r = d.norm();
+                let r2 = d.norm_squared();
+                if r2 > dc2_above {
+                    continue;
+                }
+                let r = r2.sqrt();
                 if r >= dc || r == 0.0 {
                     continue;
                 }
