@@ -348,7 +348,12 @@ struct IcBlock {
     /// Where L's row r starts in the chunk's column array of A.
     start: Vec<u32>,
     val: Vec<f64>,
-    diag: Vec<f64>,
+    /// Reciprocals of L's diagonal: the triangular solves multiply by them
+    /// instead of dividing. Each row of a solve waits on the row before it
+    /// (row i's sum reads the z just computed), so the division's latency sat
+    /// on that chain twice per row (issue 7: a scratch bench of a 29-point
+    /// MPS stencil, 1e4 rows, 21 -> 15.5 ns per row for one apply).
+    inv_diag: Vec<f64>,
     /// Dense work row (zero between rows).
     work: Vec<f64>,
 }
@@ -379,14 +384,14 @@ impl IcBlock {
             ptr,
             start: starts,
             val,
-            diag,
+            inv_diag,
             work,
         } = self;
         ptr.clear();
         ptr.push(0);
         starts.clear();
         val.clear();
-        diag.clear();
+        inv_diag.clear();
         work.clear();
         work.resize(par::CHUNK, 0.0);
         // A view of known length CHUNK: a local column masked by LOCAL (a no-op,
@@ -411,7 +416,7 @@ impl IcBlock {
                 for (c, v) in jcols.iter().zip(&val[js..je]) {
                     sum += work[*c as usize & LOCAL] * v;
                 }
-                let l = (aij - sum) / diag[jl];
+                let l = (aij - sum) * inv_diag[jl];
                 work[jl] = l;
                 val.push(l);
             }
@@ -422,11 +427,12 @@ impl IcBlock {
             }
             let d = a.diag[i] - sq;
             // A is a diagonally dominant M-matrix, so d > 0; guard anyway.
-            diag.push(if d > 1e-12 * a.diag[i].abs() {
+            let l_ii = if d > 1e-12 * a.diag[i].abs() {
                 d.sqrt()
             } else {
                 a.diag[i].abs().sqrt().max(1e-150)
-            });
+            };
+            inv_diag.push(1.0 / l_ii);
             ptr.push(val.len() as u32);
         }
     }
@@ -440,10 +446,10 @@ impl IcBlock {
             for (v, c) in self.val[s..e].iter().zip(self.cols(cols, i)) {
                 acc -= v * zb[*c as usize & LOCAL];
             }
-            zb[i] = acc / self.diag[i];
+            zb[i] = acc * self.inv_diag[i];
         }
         for i in (0..zb.len()).rev() {
-            let zi = zb[i] / self.diag[i];
+            let zi = zb[i] * self.inv_diag[i];
             zb[i] = zi;
             let (s, e) = (self.ptr[i] as usize, self.ptr[i + 1] as usize);
             for (v, c) in self.val[s..e].iter().zip(self.cols(cols, i)) {
@@ -464,12 +470,12 @@ impl IcBlock {
                     acc[k] -= v * zc[k];
                 }
             }
-            let d = self.diag[i];
-            zb[i] = acc.map(|a| a / d);
+            let inv = self.inv_diag[i];
+            zb[i] = acc.map(|a| a * inv);
         }
         for i in (0..zb.len()).rev() {
-            let d = self.diag[i];
-            let zi = zb[i].map(|z| z / d);
+            let inv = self.inv_diag[i];
+            let zi = zb[i].map(|z| z * inv);
             zb[i] = zi;
             let (s, e) = (self.ptr[i] as usize, self.ptr[i + 1] as usize);
             for (v, c) in self.val[s..e].iter().zip(self.cols(cols, i)) {
@@ -504,7 +510,7 @@ impl BlockIc {
                     vec_bytes(&b.ptr)
                         + vec_bytes(&b.start)
                         + vec_bytes(&b.val)
-                        + vec_bytes(&b.diag)
+                        + vec_bytes(&b.inv_diag)
                         + vec_bytes(&b.work)
                 })
                 .sum::<usize>()
