@@ -132,12 +132,26 @@ fn water_dam_break(density: f64) -> Scene {
 /// through: before `setup` refused it, that wall lost 3 particles by 0.95 s
 /// and 7 by 2.5 s (`concrete-mps run` of the TOML, tank walls at 1.2 m);
 /// two layers lost none.
+///
+/// A lid closes the tank at 1.2 m, so that a particle outside the walls can
+/// only have gone through one. Without it a droplet thrown back from the
+/// run-up at the far wall can clear the raised back wall: after the IC(0)
+/// factor changed its rounding (seventeenth session), one left the far wall
+/// at about 0.27 s with about 4.9 m/s upward, topped out near 1.29 m at 0.77 s
+/// and crossed the back wall's outer face at 0.72 s, 1.28 m up
+/// (`examples/escape_probe` on this scene: a ballistic flight at -1.34 m/s
+/// sideways, no step turned back at a wall).
 fn dam_break_with_far_wall(thickness: f64) -> Scene {
     let mut s = raised_dam_break();
     let concrete_mps::scene::Solid::Box { min, max } = &mut s.walls[2] else {
         panic!("dam-break's far wall is not a box: {:?}", s.walls[2]);
     };
     max[0] = min[0] + thickness;
+    let far_outer = max[0];
+    s.walls.push(concrete_mps::scene::Solid::Box {
+        min: vec![-0.1, 1.2],
+        max: vec![far_outer, 1.3],
+    });
     s.validate().unwrap();
     s
 }
