@@ -1068,6 +1068,39 @@ fn for_each_block<T: Send>(n: usize, z: &mut [T], solve: impl Fn(usize, usize, &
 mod tests {
     use super::*;
 
+    /// A tridiagonal matrix has no fill-in, so within one block IC(0) is its
+    /// exact Cholesky factor: the preconditioner inverts A to rounding. Catches
+    /// a factor or a triangular solve that scales a row by the wrong diagonal
+    /// (the solves multiply by stored reciprocals).
+    #[test]
+    fn ic0_of_a_tridiagonal_block_inverts_it() {
+        let n = 300; // one block (par::CHUNK rows or fewer)
+        assert!(n <= par::CHUNK);
+        // symmetric: the coupling of rows k and k + 1 depends on k only
+        let off = |k: usize| -1.0 - 0.5 * ((k % 7) as f64) / 7.0;
+        let a = Csr::assemble(n, |i, e| {
+            if i > 0 {
+                e.push(((i - 1) as u32, off(i - 1)));
+            }
+            if i + 1 < n {
+                e.push(((i + 1) as u32, off(i)));
+            }
+            4.0 + (i % 5) as f64
+        });
+        let ic = BlockIc::factor(&a);
+        let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).cos()).collect();
+        let mut ax = vec![0.0; n];
+        a.mul(&x, &mut ax);
+        let mut z = vec![0.0; n];
+        ic.apply(&a, &ax, &mut z);
+        let err = z
+            .iter()
+            .zip(&x)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-12, "max |M^-1 A x - x| = {err}");
+    }
+
     /// 1D Poisson matrix with a Dirichlet end: CG must reproduce a known solution.
     #[test]
     fn cg_solves_poisson() {
