@@ -26,9 +26,10 @@ pub struct ValidateArgs {
     /// No progress lines
     #[arg(long)]
     pub quiet: bool,
-    /// Full run: add l0 = 3 mm to lflow-convergence (its reference; several minutes)
+    /// Full run: leave lflow-convergence's 3 mm reference out (6 mm becomes the
+    /// reference; the 3 mm run takes about 5 minutes on one core)
     #[arg(long)]
-    pub lflow_3mm: bool,
+    pub skip_lflow_3mm: bool,
     /// Run nothing: re-render VALIDATION.md and the plot from this validation.json
     /// (date, machine and command come from the validation-run.json beside it)
     #[arg(long, value_name = "FILE")]
@@ -49,7 +50,7 @@ pub fn validate(a: &ValidateArgs) -> Result<Vec<Row>, String> {
         quick: a.quick,
         cases: a.cases.clone(),
         progress: !a.quiet,
-        lflow_3mm: a.lflow_3mm,
+        lflow_3mm: !a.skip_lflow_3mm,
     })?;
     let mut command = String::from("concrete-mps validate");
     for c in &a.cases {
@@ -59,8 +60,8 @@ pub fn validate(a: &ValidateArgs) -> Result<Vec<Row>, String> {
     if a.quick {
         command.push_str(" --quick");
     }
-    if a.lflow_3mm {
-        command.push_str(" --lflow-3mm");
+    if a.skip_lflow_3mm {
+        command.push_str(" --skip-lflow-3mm");
     }
     if let Some(d) = &a.docs {
         command.push_str(&format!(" --docs {}", d.display()));

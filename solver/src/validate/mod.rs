@@ -128,7 +128,8 @@ pub struct Options {
     pub cases: Vec<String>,
     /// Print a line per finished row to stderr.
     pub progress: bool,
-    /// Full run: add l0 = 3 mm to the L-flow convergence (as its reference).
+    /// Full run: l0 = 3 mm in the L-flow convergence (as its reference); the
+    /// command line sets it unless `--skip-lflow-3mm`.
     pub lflow_3mm: bool,
 }
 
