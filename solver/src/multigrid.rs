@@ -378,9 +378,10 @@ impl Multigrid {
                     // whatever the aggregation finds. The aggregation is
                     // serial and the factor parallel by blocks, and neither
                     // reads the other, so they run side by side: two threads
-                    // overlap them (issue 7: the serial aggregation was about
-                    // 4.5 % of a 1e4 dam-break step's instructions), one
-                    // thread runs them in turn. Each keeps its own bits.
+                    // overlap them (issue 7: on one thread the 1e5 dam break's
+                    // level 0 aggregates in 4.2-6.5 ms and factors in
+                    // 11.2-14.7 ms), one thread runs them in turn. Each keeps
+                    // its own bits.
                     let agg = &mut self.aggs[l];
                     let sm = Self::smoother_mut(&mut self.smoothers, l, level0);
                     let nc = if n < par::SERIAL_BELOW {
