@@ -7,8 +7,8 @@
 //!
 //! `kernel_bench [SIDE] [REPS] [THREADS]` (defaults 100, 300, 1): SIDE^2 rows.
 //! Prints the fastest of five rounds of REPS calls each, so a drifting host
-//! shows its quiet moments. The ns per row of the sixteenth session's note
-//! (27 for an apply, 22 for a product) came from a scratch copy of this.
+//! shows its quiet moments. Figures before and after the IC(0) reciprocals:
+//! docs/BENCH.md, seventeenth session.
 use std::time::Instant;
 
 use concrete_mps::linalg::{BlockIc, Csr};
