@@ -1,0 +1,44 @@
+//! One row of `validate slump-arrest` at any spacing and beta: the mirrored
+//! Bingham column of `validate/slump.rs` run to its full end time (60 s),
+//! printed as the validation row's JSON. To run an ensemble of one row with
+//! its spacing moved in the last place (how much a row moves under rounding
+//! alone: docs/BENCH.md, seventeenth session).
+//!
+//! `slump_at L0 [BETA] [THREADS]`, e.g. `slump_at 0.010000000000000002 0.001`.
+use concrete_mps::validate::slump;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |k: usize| args.get(k).and_then(|s| s.parse::<f64>().ok());
+    let Some(l0) = arg(1) else {
+        eprintln!("usage: slump_at L0 [BETA] [THREADS]");
+        std::process::exit(2);
+    };
+    let beta = arg(2).unwrap_or(0.001);
+    let threads = arg(3).unwrap_or(1.0) as usize;
+    let pool = match concrete_mps::thread_pool(threads) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("thread pool: {e}");
+            std::process::exit(1);
+        }
+    };
+    let v = slump::Variant {
+        spacing: l0,
+        beta,
+        model: concrete_mps::RheologyModel::Bingham,
+    };
+    match pool.install(|| slump::one(v, slump::END_TIME)) {
+        Ok(row) => match serde_json::to_string_pretty(&row) {
+            Ok(s) => println!("{s}"),
+            Err(e) => {
+                eprintln!("json: {e}");
+                std::process::exit(1);
+            }
+        },
+        Err(e) => {
+            eprintln!("slump at {l0} m: {e}");
+            std::process::exit(1);
+        }
+    }
+}
