@@ -6,6 +6,8 @@
 //!
 //! `film_at L0 [BETA] [THREADS] [SHIFTING]`, e.g. `film_at 0.00125 0.02 2`;
 //! SHIFTING replaces the scene's particle shifting coefficient (0: off).
+#[path = "common/row_json.rs"]
+mod row_json;
 use concrete_mps::validate::poiseuille as pz;
 
 fn main() {
@@ -25,17 +27,8 @@ fn main() {
             std::process::exit(1);
         }
     };
-    match pool.install(|| pz::flowing_with(l0, beta, pz::PLUG_FRACTION, shifting)) {
-        Ok(row) => match serde_json::to_string_pretty(&row) {
-            Ok(s) => println!("{s}"),
-            Err(e) => {
-                eprintln!("json: {e}");
-                std::process::exit(1);
-            }
-        },
-        Err(e) => {
-            eprintln!("film at {l0} m: {e}");
-            std::process::exit(1);
-        }
-    }
+    row_json::print_or_exit(
+        pool.install(|| pz::flowing_with(l0, beta, pz::PLUG_FRACTION, shifting)),
+        &format!("film at {l0} m"),
+    );
 }

@@ -5,6 +5,8 @@
 //! alone: docs/BENCH.md, seventeenth session).
 //!
 //! `slump_at L0 [BETA] [THREADS]`, e.g. `slump_at 0.010000000000000002 0.001`.
+#[path = "common/row_json.rs"]
+mod row_json;
 use concrete_mps::validate::slump;
 
 fn main() {
@@ -28,17 +30,8 @@ fn main() {
         beta,
         model: concrete_mps::RheologyModel::Bingham,
     };
-    match pool.install(|| slump::one(v, slump::END_TIME)) {
-        Ok(row) => match serde_json::to_string_pretty(&row) {
-            Ok(s) => println!("{s}"),
-            Err(e) => {
-                eprintln!("json: {e}");
-                std::process::exit(1);
-            }
-        },
-        Err(e) => {
-            eprintln!("slump at {l0} m: {e}");
-            std::process::exit(1);
-        }
-    }
+    row_json::print_or_exit(
+        pool.install(|| slump::one(v, slump::END_TIME)),
+        &format!("slump at {l0} m"),
+    );
 }
