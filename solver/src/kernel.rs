@@ -11,14 +11,22 @@ pub fn weight(r: f64, re: f64) -> f64 {
     }
 }
 
+/// Whether a squared distance `r2` lies clearly beyond the radius `r`: if
+/// `r2 >= r^2 (1 + 1e-9)` then the rounded `sqrt(r2)` exceeds `r`, so an exact
+/// test on the distance would reject the pair too. A prefilter that saves the
+/// square root of most listed pairs and keeps every bit (issue 7).
+#[inline]
+pub fn clearly_beyond(r2: f64, r: f64) -> bool {
+    r2 >= r * r * (1.0 + 1e-9)
+}
+
 /// `weight(r2.sqrt(), re)` for a squared distance, without the square root for a
-/// point clearly outside the support: same bits as `weight` (if
-/// `r2 >= re^2 (1 + 1e-9)` then the rounded `sqrt(r2)` exceeds `re`, so `weight`
-/// is 0 there too). Most listed neighbours lie outside `re_n`, so this saves
-/// most of the square roots of the re_n operators (issue 7).
+/// point clearly outside the support ([`clearly_beyond`]): same bits as
+/// `weight`. Most listed neighbours lie outside `re_n`, so this saves most of
+/// the square roots of the re_n operators (issue 7).
 #[inline]
 pub fn weight_sq(r2: f64, re: f64) -> f64 {
-    if r2 >= re * re * (1.0 + 1e-9) {
+    if clearly_beyond(r2, re) {
         0.0
     } else {
         weight(r2.sqrt(), re)

@@ -936,12 +936,6 @@ impl<const D: usize> Solver<D> {
         let nf = self.p.n_fluid();
         let first = self.p.n_dummy;
         let dc = self.spec.collision_distance * self.kernel.l0;
-        // Most pairs of the list lie far beyond dc: a test on the squared
-        // distance skips them without a square root (issue 7: the guard runs
-        // twice per step over the whole list). The bound is a little above
-        // dc^2, so every pair it passes gets the exact test `r >= dc` below
-        // and the result keeps its bits.
-        let dc2_above = dc * dc * (1.0 + 1e-12);
         let e = self.spec.restitution;
         let nbr = &self.nbr;
         let (pos, vel) = (&self.x_star, &self.u_star);
@@ -957,8 +951,11 @@ impl<const D: usize> Solver<D> {
                     continue;
                 }
                 let d = pos[j] - pos[i];
+                // most pairs of the list lie far beyond dc: skipped without
+                // a square root (the guard runs twice per step over the whole
+                // list); the others take the exact test, so no bit changes
                 let r2 = d.norm_squared();
-                if r2 > dc2_above {
+                if crate::kernel::clearly_beyond(r2, dc) {
                     continue;
                 }
                 let r = r2.sqrt();
