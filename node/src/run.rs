@@ -449,15 +449,16 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     // Give reliable readers a moment to get the last samples before the writers go.
     std::thread::sleep(Duration::from_millis(300));
     let n = stats.frames.max(1) as f64;
+    let end = sim.observables();
     println!(
         "{{\"frames\":{},\"late_frames\":{},\"sim_time_s\":{:.6},\"max_points\":{},\"flow_distance_m\":{:.6},\"escaped_particles\":{},\"blocked_at_walls\":{},\"sim_ms_mean\":{:.3},\"encode_ms_mean\":{:.3},\"publish_ms_mean\":{:.3},\"publish_ms_max\":{:.3},\"record_ms_mean\":{:.3}}}",
         stats.frames,
         stats.late_frames,
         offset_s + sim.time(),
         stats.max_points,
-        sim.observables().flow_distance_m,
-        sim.observables().escaped_particles,
-        sim.observables().blocked_wall_crossings,
+        end.flow_distance_m,
+        end.escaped_particles,
+        end.blocked_wall_crossings,
         1e3 * stats.sim_s / n,
         1e3 * stats.encode_s / n,
         1e3 * stats.publish_s / n,

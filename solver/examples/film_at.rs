@@ -6,13 +6,12 @@
 //!
 //! `film_at L0 [BETA] [THREADS] [SHIFTING]`, e.g. `film_at 0.00125 0.02 2`;
 //! SHIFTING replaces the scene's particle shifting coefficient (0: off).
-#[path = "common/row_json.rs"]
-mod row_json;
+#[path = "common/one_row.rs"]
+mod one_row;
 use concrete_mps::validate::poiseuille as pz;
+use one_row::arg;
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let arg = |k: usize| args.get(k).and_then(|s| s.parse::<f64>().ok());
     let Some(l0) = arg(1) else {
         eprintln!("usage: film_at L0 [BETA] [THREADS] [SHIFTING]");
         std::process::exit(2);
@@ -20,15 +19,7 @@ fn main() {
     let beta = arg(2).unwrap_or(0.02);
     let threads = arg(3).unwrap_or(1.0) as usize;
     let shifting = arg(4);
-    let pool = match concrete_mps::thread_pool(threads) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("thread pool: {e}");
-            std::process::exit(1);
-        }
-    };
-    row_json::print_or_exit(
-        pool.install(|| pz::flowing_with(l0, beta, pz::PLUG_FRACTION, shifting)),
-        &format!("film at {l0} m"),
-    );
+    one_row::run(threads, &format!("film at {l0} m"), || {
+        pz::flowing_with(l0, beta, pz::PLUG_FRACTION, shifting)
+    });
 }

@@ -11,6 +11,7 @@
 //! docs/BENCH.md, seventeenth session.
 use std::time::Instant;
 
+use concrete_mps::kernel::weight;
 use concrete_mps::linalg::{BlockIc, Csr};
 
 fn main() {
@@ -59,8 +60,8 @@ fn laplacian(pts: &[[f64; 2]], re: f64) -> Csr {
                 for &j in grid.get(&(cx + dx, cy + dy)).into_iter().flatten() {
                     let q = &pts[j as usize];
                     let r = ((q[0] - pts[i][0]).powi(2) + (q[1] - pts[i][1]).powi(2)).sqrt();
-                    if j as usize != i && r < re {
-                        let w = re / r - 1.0;
+                    let w = weight(r, re);
+                    if j as usize != i && w > 0.0 {
                         entries.push((j, -w));
                         sum += w;
                     }

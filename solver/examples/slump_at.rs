@@ -5,33 +5,24 @@
 //! alone: docs/BENCH.md, seventeenth session).
 //!
 //! `slump_at L0 [BETA] [THREADS]`, e.g. `slump_at 0.010000000000000002 0.001`.
-#[path = "common/row_json.rs"]
-mod row_json;
+#[path = "common/one_row.rs"]
+mod one_row;
 use concrete_mps::validate::slump;
+use one_row::arg;
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let arg = |k: usize| args.get(k).and_then(|s| s.parse::<f64>().ok());
     let Some(l0) = arg(1) else {
         eprintln!("usage: slump_at L0 [BETA] [THREADS]");
         std::process::exit(2);
     };
     let beta = arg(2).unwrap_or(0.001);
     let threads = arg(3).unwrap_or(1.0) as usize;
-    let pool = match concrete_mps::thread_pool(threads) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("thread pool: {e}");
-            std::process::exit(1);
-        }
-    };
     let v = slump::Variant {
         spacing: l0,
         beta,
         model: concrete_mps::RheologyModel::Bingham,
     };
-    row_json::print_or_exit(
-        pool.install(|| slump::one(v, slump::END_TIME)),
-        &format!("slump at {l0} m"),
-    );
+    one_row::run(threads, &format!("slump at {l0} m"), || {
+        slump::one(v, slump::END_TIME)
+    });
 }
