@@ -143,16 +143,32 @@ impl Observer {
     }
 }
 
-/// Union-find over particle indices (main-body detection).
+/// Union-find over particle indices (main-body detection). Its buffers are
+/// kept by [`Clusters::reset`], so a solver that finds its main body every
+/// step allocates nothing for it once they have grown.
+#[derive(Debug, Clone, Default)]
 pub struct Clusters {
     parent: Vec<u32>,
+    /// Scratch of [`Clusters::largest`]: members per root.
+    size: Vec<u32>,
 }
 
 impl Clusters {
     pub fn new(n: usize) -> Self {
-        Clusters {
-            parent: (0..n as u32).collect(),
-        }
+        let mut c = Clusters::default();
+        c.reset(n);
+        c
+    }
+
+    /// Heap bytes held (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        4 * (self.parent.capacity() + self.size.capacity())
+    }
+
+    /// `n` singletons, in the buffers already held.
+    pub fn reset(&mut self, n: usize) {
+        self.parent.clear();
+        self.parent.extend(0..n as u32);
     }
 
     pub fn find(&mut self, mut a: u32) -> u32 {
@@ -175,14 +191,18 @@ impl Clusters {
     /// Root of the largest cluster (ties: the smallest root).
     pub fn largest(&mut self) -> Option<u32> {
         let n = self.parent.len();
-        let mut size = vec![0u32; n];
+        let mut size = std::mem::take(&mut self.size);
+        size.clear();
+        size.resize(n, 0);
         for i in 0..n as u32 {
             let r = self.find(i);
             size[r as usize] += 1;
         }
-        (0..n)
+        let root = (0..n)
             .max_by_key(|&r| (size[r], std::cmp::Reverse(r)))
-            .map(|r| r as u32)
+            .map(|r| r as u32);
+        self.size = size;
+        root
     }
 }
 

@@ -124,6 +124,30 @@ where
     }
 }
 
+/// `f(i, &mut out)` for every i in `lo..hi`, each CHUNK of indices into a
+/// list of its own (in parallel when large); the lists in index order, so
+/// reading them in turn visits what `f` pushed as a serial loop would.
+pub fn collect_chunks<T, F>(lo: usize, hi: usize, f: F) -> Vec<Vec<T>>
+where
+    T: Send,
+    F: Fn(usize, &mut Vec<T>) + Sync,
+{
+    let n = hi.saturating_sub(lo);
+    let chunk = |c: usize| {
+        let mut out = Vec::new();
+        for i in lo + c * CHUNK..(lo + (c + 1) * CHUNK).min(hi) {
+            f(i, &mut out);
+        }
+        out
+    };
+    let chunks = n.div_ceil(CHUNK);
+    if n < SERIAL_BELOW {
+        (0..chunks).map(chunk).collect()
+    } else {
+        (0..chunks).into_par_iter().map(chunk).collect()
+    }
+}
+
 /// A rayon pool of `n` threads (`pool.install(f)` runs `f` on it): what the
 /// bench, the examples and the tests use to compare thread counts.
 pub fn pool(n: usize) -> Result<rayon::ThreadPool, String> {
@@ -148,5 +172,33 @@ mod tests {
         assert_eq!(a.to_bits(), b.to_bits());
         let serial: f64 = (0..n).map(f).sum();
         assert!((a - serial).abs() < 1e-9 * serial.abs());
+    }
+
+    /// The lists, read in turn, hold what a serial loop over `lo..hi` pushes,
+    /// in its order, on any thread count (the main-body detection unites its
+    /// links in that order, so its forest must not depend on scheduling).
+    #[test]
+    fn collect_chunks_keeps_the_serial_order() {
+        // some indices push nothing, some two items: chunks of unequal length
+        let f = |i: usize, out: &mut Vec<(usize, u8)>| {
+            if i % 3 != 0 {
+                out.push((i, 0));
+            }
+            if i % 7 == 0 {
+                out.push((i, 1));
+            }
+        };
+        for (lo, hi) in [(5, 5), (17, 1000), (100, 100 + 5 * CHUNK + 3)] {
+            let mut serial = Vec::new();
+            for i in lo..hi {
+                f(i, &mut serial);
+            }
+            for threads in [1, 2] {
+                let lists = pool(threads).unwrap().install(|| collect_chunks(lo, hi, f));
+                assert_eq!(lists.len(), (hi - lo).div_ceil(CHUNK));
+                let flat: Vec<_> = lists.into_iter().flatten().collect();
+                assert_eq!(flat, serial, "lo {lo}, hi {hi}, {threads} thread(s)");
+            }
+        }
     }
 }

@@ -79,6 +79,8 @@ pub struct Solver<const D: usize> {
     gate_open: Vec<bool>,
     inlet: Option<Inlet<D>>,
     observer: Observer,
+    /// Union-find of the main-body detection (`observe`), kept over steps.
+    clusters: Clusters,
     escaped: usize,
     /// Fluid steps into a wall that [`SolidCells::keep_out`] turned back.
     blocked: u64,
@@ -197,6 +199,7 @@ impl<const D: usize> Solver<D> {
             gate_times: built.gate_open_times,
             inlet,
             observer: Observer::new(scene.observe.arrival_distances.len()),
+            clusters: Clusters::default(),
             escaped: 0,
             blocked: 0,
             obs: Observables::default(),
@@ -280,6 +283,7 @@ impl<const D: usize> Solver<D> {
                 self.sleep.heap_bytes(),
             ),
             ("solid cells".into(), self.solid.heap_bytes()),
+            ("main-body union-find".into(), self.clusters.heap_bytes()),
         ];
         for (k, v) in self.visc_sys.heap_bytes() {
             out.push((format!("viscous: {k}"), v));
@@ -1019,16 +1023,31 @@ impl<const D: usize> Solver<D> {
         let limit = listed.min(self.p.len());
         let mut front = 0.0;
         if nf > 0 {
-            let mut cl = Clusters::new(nf);
+            let mut cl = std::mem::take(&mut self.clusters);
+            cl.reset(nf);
             let link2 = (1.5 * l0) * (1.5 * l0);
-            for i in fs..limit {
-                for &j in self.nbr.of(i) {
-                    let j = j as usize;
-                    if j > i && j < limit && (self.p.pos[j] - self.p.pos[i]).norm_squared() < link2
-                    {
-                        cl.union((i - fs) as u32, (j - fs) as u32);
+            let (nbr, pos) = (&self.nbr, &self.p.pos);
+            // The links are found in parallel (the distance tests over the
+            // whole list are most of the work: 1.6 % of a two-thread step at
+            // 1e5 ran on one thread) and united in the serial loop's order, so
+            // the forest is the same; a window of rows at a time bounds the
+            // links held (about four per particle) whatever the size.
+            let window = 16 * par::CHUNK;
+            let mut lo = fs;
+            while lo < limit {
+                let hi = (lo + window).min(limit);
+                let links = par::collect_chunks(lo, hi, |i, out: &mut Vec<(u32, u32)>| {
+                    for &j in nbr.of(i) {
+                        let j = j as usize;
+                        if j > i && j < limit && (pos[j] - pos[i]).norm_squared() < link2 {
+                            out.push(((i - fs) as u32, (j - fs) as u32));
+                        }
                     }
+                });
+                for &(a, b) in links.iter().flatten() {
+                    cl.union(a, b);
                 }
+                lo = hi;
             }
             if let Some(root) = cl.largest() {
                 let mut best = f64::NEG_INFINITY;
@@ -1039,6 +1058,7 @@ impl<const D: usize> Solver<D> {
                 }
                 front = (best + 0.5 * l0 - self.observe_spec.origin).max(0.0);
             }
+            self.clusters = cl;
         }
         let (flow, vel) =
             self.observer

@@ -14,6 +14,8 @@ fn quick_bench_report_has_keys_and_positive_numbers() {
         steps: 3,
         realtime: vec![("channel-pour".into(), 0.02)],
         progress: false,
+        paired_rounds: 2,
+        paired_steps: 2,
     };
     let r = bench_report(&c).expect("bench runs");
     let cases = r["scaling"].as_array().expect("scaling array");
@@ -48,6 +50,24 @@ fn quick_bench_report_has_keys_and_positive_numbers() {
     }
     assert!(r["time_per_step_exponent"]["1"].as_f64().is_some());
     assert!(r["speedup_at_largest"].as_f64().expect("speed-up") > 0.0);
+    // the paired measurement: two rounds, one ratio each, the median between
+    // them, and both copies on the same trajectory (the parallel loops work in
+    // fixed chunks, so one and two threads give the same bits)
+    let p = &r["speedup_paired"];
+    let rounds = p["rounds"].as_array().expect("paired rounds");
+    assert_eq!(rounds.len(), 2);
+    assert_eq!(rounds[0]["first"], 1);
+    assert_eq!(rounds[1]["first"], 2);
+    let ratios: Vec<f64> = rounds
+        .iter()
+        .map(|x| x["speedup"].as_f64().expect("ratio"))
+        .collect();
+    assert!(ratios.iter().all(|&x| x > 0.0), "{ratios:?}");
+    let med = p["speedup_median"].as_f64().expect("median");
+    assert!((med - 0.5 * (ratios[0] + ratios[1])).abs() < 1e-12);
+    assert_eq!(p["same_trajectory"], true, "{p}");
+    assert_eq!(p["particles"], cases.last().expect("cases")["particles"]);
+    assert!(r["targets"]["speedup_2_threads_at_1e5_paired_median"].is_number());
     let rt = r["realtime"].as_array().expect("realtime");
     assert_eq!(rt.len(), 2);
     for v in rt {
@@ -57,6 +77,7 @@ fn quick_bench_report_has_keys_and_positive_numbers() {
     assert!(r["memory_bytes_per_particle"].is_number() || r["memory_bytes_per_particle"].is_null());
     let md = concrete_mps::cli::bench::markdown(&r);
     assert!(md.contains("particle-steps/s"));
+    assert!(md.contains("paired speed-up of 2 threads over 1"), "{md}");
     // timings are comparable only on the same CPU: the report names it
     // where /proc/cpuinfo tells it (Linux, as on this project's machines)
     if let Some(model) = concrete_mps::cli::validate::cpu_model() {

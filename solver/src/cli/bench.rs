@@ -57,6 +57,13 @@ pub struct BenchArgs {
     /// No progress bar and no tables on stdout
     #[arg(long)]
     pub quiet: bool,
+    /// Rounds of the paired speed-up measurement at the largest size (0: off):
+    /// two copies of the case, one per thread count, stepped in lockstep
+    #[arg(long, default_value_t = 6)]
+    pub paired_rounds: usize,
+    /// Steps per copy and round of the paired measurement
+    #[arg(long, default_value_t = 5)]
+    pub paired_steps: usize,
 }
 
 /// The default sizes (fluid + wall particles).
@@ -72,6 +79,9 @@ pub struct BenchConfig {
     /// (scene, simulated seconds) for the real-time factor
     pub realtime: Vec<(String, f64)>,
     pub progress: bool,
+    /// Rounds and steps per round of [`paired_speedup`] (0 rounds: not run).
+    pub paired_rounds: usize,
+    pub paired_steps: usize,
 }
 
 impl BenchConfig {
@@ -100,6 +110,16 @@ impl BenchConfig {
             steps: if a.quick { a.steps.min(10) } else { a.steps },
             realtime,
             progress: !a.quiet,
+            paired_rounds: if a.quick {
+                a.paired_rounds.min(2)
+            } else {
+                a.paired_rounds
+            },
+            paired_steps: if a.quick {
+                a.paired_steps.min(2)
+            } else {
+                a.paired_steps
+            },
         }
     }
 }
@@ -277,6 +297,117 @@ fn scaling_case(target: usize, threads: usize, c: &BenchConfig, pb: &ProgressBar
     }
 }
 
+/// Block of `steps` steps of `sim` on `pool`: (wall s, process CPU s).
+fn timed_block(
+    pool: &rayon::ThreadPool,
+    sim: &mut Simulation,
+    steps: usize,
+) -> Result<(f64, Option<f64>), String> {
+    let cpu0 = process_cpu_s();
+    let t0 = Instant::now();
+    pool.install(|| -> Result<(), String> {
+        for _ in 0..steps {
+            sim.step().map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    })?;
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu = match (cpu0, process_cpu_s()) {
+        (Some(a), Some(b)) => Some(b - a),
+        _ => None,
+    };
+    Ok((wall, cpu))
+}
+
+/// Median of a non-empty list (the mean of the middle two for an even length).
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+/// The speed-up of `threads` threads over one at `target` particles, measured
+/// so that this host's drift (20-30 % within minutes) cancels: two copies of
+/// the case, A on one thread and B on `threads`, are built and warmed up
+/// alike and then stepped in lockstep, `c.paired_steps` steps each per round,
+/// A first in even rounds and B first in odd ones (ABBA), so each round's
+/// ratio compares the same steps moments apart. The solver's parallel loops
+/// and sums work in fixed chunks, so both copies compute the same states
+/// (`same_trajectory` checks it at the end: time, kinetic energy and flow
+/// distance bit for bit); the ratio is one of equal work. CPU over wall of the
+/// B blocks shows whether both cores were there.
+pub fn paired_speedup(target: usize, threads: usize, c: &BenchConfig, pb: &ProgressBar) -> Value {
+    let run = || -> Result<Value, String> {
+        let one = crate::par::pool(1)?;
+        let many = crate::par::pool(threads)?;
+        let mut a = one.install(|| sized_dam_break(target))?.1;
+        let mut b = many.install(|| sized_dam_break(target))?.1;
+        let n = total_particles(&a);
+        pb.set_message(format!("paired speed-up at N = {n}: warm-up"));
+        timed_block(&one, &mut a, c.warmup)?;
+        timed_block(&many, &mut b, c.warmup)?;
+        pb.set_message(format!(
+            "paired speed-up at N = {n}, 1 / {threads} thread(s)"
+        ));
+        let mut rounds = Vec::new();
+        let mut ratios = Vec::new();
+        for r in 0..c.paired_rounds {
+            let (wa, ca, wb, cb) = if r % 2 == 0 {
+                let (wa, ca) = timed_block(&one, &mut a, c.paired_steps)?;
+                let (wb, cb) = timed_block(&many, &mut b, c.paired_steps)?;
+                (wa, ca, wb, cb)
+            } else {
+                let (wb, cb) = timed_block(&many, &mut b, c.paired_steps)?;
+                let (wa, ca) = timed_block(&one, &mut a, c.paired_steps)?;
+                (wa, ca, wb, cb)
+            };
+            ratios.push(wa / wb);
+            rounds.push(json!({
+                "first": if r % 2 == 0 { 1 } else { threads },
+                "wall_1_s": wa,
+                "wall_n_s": wb,
+                "cpu_1_s": ca,
+                "cpu_n_s": cb,
+                "cpu_over_wall_n": cb.map(|x| x / wb),
+                "speedup": wa / wb,
+            }));
+            pb.inc(1);
+        }
+        let (oa, ob) = (a.observables(), b.observables());
+        let same = oa.time_s.to_bits() == ob.time_s.to_bits()
+            && oa.kinetic_energy_j.to_bits() == ob.kinetic_energy_j.to_bits()
+            && oa.flow_distance_m.to_bits() == ob.flow_distance_m.to_bits();
+        let (lo, hi) = ratios
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                (l.min(x), h.max(x))
+            });
+        Ok(json!({
+            "particles": n,
+            "threads": threads,
+            "warmup_steps": c.warmup,
+            "steps_per_round": c.paired_steps,
+            "rounds": rounds,
+            "speedup_median": median(&ratios),
+            "speedup_min": lo,
+            "speedup_max": hi,
+            "same_trajectory": same,
+            "simulated_s": oa.time_s,
+        }))
+    };
+    match run() {
+        Ok(v) => v,
+        Err(e) => json!({"target_particles": target, "threads": threads, "error": e}),
+    }
+}
+
 /// One real-time-factor run: a built-in scene to `sim_time` or its stop rule.
 fn realtime_case(name: &str, sim_time: f64, threads: usize, pb: &ProgressBar) -> Value {
     let run = || -> Result<Value, String> {
@@ -354,8 +485,11 @@ pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
     let load_start = loadavg();
     let mut sizes = c.sizes.clone();
     sizes.sort_unstable_by(|a, b| b.cmp(a));
-    let work =
-        (sizes.len() * c.threads.len() * c.steps + c.realtime.len() * c.threads.len()) as u64;
+    let tmax = *c.threads.iter().max().unwrap_or(&1);
+    let paired = c.paired_rounds > 0 && c.paired_steps > 0 && tmax > 1 && c.threads.contains(&1);
+    let work = (sizes.len() * c.threads.len() * c.steps
+        + c.realtime.len() * c.threads.len()
+        + if paired { c.paired_rounds } else { 0 }) as u64;
     let pb = bar(c.progress, work);
 
     let mut cases = Vec::new();
@@ -376,9 +510,11 @@ pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
             realtime.push(realtime_case(name, *t, th, &pb));
         }
     }
+    // after the scaling cases, so the memory figure is taken on a fresh heap
+    let pair = paired.then(|| paired_speedup(sizes[0], tmax, c, &pb));
     pb.finish_and_clear();
 
-    for v in cases.iter().chain(realtime.iter()) {
+    for v in cases.iter().chain(realtime.iter()).chain(pair.iter()) {
         if let Some(e) = v.get("error") {
             return Err(format!("bench case {v}: {e}"));
         }
@@ -418,7 +554,6 @@ pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
             })
             .map(|v| f(v, "time_per_step_s"))
     };
-    let tmax = *c.threads.iter().max().unwrap_or(&1);
     let speedup = match (at(1), at(tmax)) {
         (Some(a), Some(b)) if tmax > 1 => Some(a / b),
         _ => None,
@@ -473,6 +608,7 @@ pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
         "largest_particles": largest,
         "speedup_at_largest": speedup,
         "speedup_threads": tmax,
+        "speedup_paired": pair,
         "memory_bytes_per_particle": mem_per_particle,
         "realtime": realtime,
         "targets": {
@@ -480,6 +616,7 @@ pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
             "particle_steps_per_s_per_core_near_1e4_at_least_1e6": near_1e4.map(|x| json!({"particles": x.0, "value": x.1})),
             "time_per_step_exponent_at_most_1_15": exponent.get("1").cloned(),
             "speedup_2_threads_at_1e5_at_least_1_7": speedup,
+            "speedup_2_threads_at_1e5_paired_median": pair.as_ref().map(|p| p["speedup_median"].clone()),
             "memory_bytes_per_particle_under_1024": mem_per_particle,
         },
     }))
@@ -547,6 +684,28 @@ pub fn markdown(r: &Value) -> String {
             .map(|x| format!("{x:.2}"))
             .unwrap_or("?".into())
     ));
+    if let Some(p) = r["speedup_paired"].as_object() {
+        let ratios: Vec<String> = p["rounds"]
+            .as_array()
+            .map(|v| {
+                v.iter()
+                    .map(|x| format!("{:.2}", f(x, "speedup")))
+                    .collect()
+            })
+            .unwrap_or_default();
+        s.push_str(&format!(
+            "- paired speed-up of {} threads over 1 at N = {} (two copies in lockstep, {} rounds of {} steps, ABBA): median {:.2}, range {:.2}-{:.2} (rounds: {}); same trajectory on both: {}\n",
+            p["threads"],
+            p["particles"],
+            ratios.len(),
+            p["steps_per_round"],
+            p["speedup_median"].as_f64().unwrap_or(f64::NAN),
+            p["speedup_min"].as_f64().unwrap_or(f64::NAN),
+            p["speedup_max"].as_f64().unwrap_or(f64::NAN),
+            ratios.join(", "),
+            p["same_trajectory"],
+        ));
+    }
     s.push_str(&format!(
         "- memory: {} bytes per particle (VmRSS growth over building and warming up the largest case / particles)\n\n",
         r["memory_bytes_per_particle"]
