@@ -680,6 +680,35 @@ impl<const D: usize> Solver<D> {
         }
     }
 
+    /// Whether this step's viscous prediction needs the scene's splitting
+    /// (`solver.viscous_splitting`) and so, for the incremental one, the
+    /// pressure gradient at the current positions (a gradient pass over the
+    /// list, about 4 % of a 1e4 water step). It does not when the explicit
+    /// update will serve ([`viscosity::explicit_may_suffice`], no sleepers):
+    /// the two splits then differ by `M (g - grad p / rho) dt` with
+    /// `M = A - I`, `||M|| <= 2 max(A_ii - 1)`, at most 3e-3 of the step's
+    /// velocity change at the explicit bound and 3e-5 of it on the 14.6 mm
+    /// dam break (m = 1.3e-5 there, growing as 1/l0;
+    /// `tests::the_split_is_chosen_by_the_viscous_update_and_differs_within_its_bound`),
+    /// so the module doc of `viscosity` (gravity-after's error is
+    /// of the order of the diffusion number) applies: gravity-after is taken and
+    /// the gradient skipped (issue 7: model only what the scene needs).
+    /// Measured on the finest validation dam break, over four spacings one
+    /// ulp apart: 14.33-14.60 % against 14.20-14.58 % (docs/BENCH.md,
+    /// eighteenth session). Should the explicit update then fail its row
+    /// bound, the implicit solve takes the gravity-after split for that step.
+    fn viscous_split_matters(&self, dt: f64) -> bool {
+        self.spec.viscous_splitting == crate::scene::ViscousSplitting::Incremental
+            && (self.sleep.unknowns().is_some()
+                || !viscosity::explicit_may_suffice(
+                    &self.kernel,
+                    viscosity::max_viscosity(&self.p.derived.viscosity),
+                    self.material.density,
+                    dt,
+                    self.spec.viscosity_tolerance,
+                ))
+    }
+
     /// One step of at most `limit` seconds.
     pub fn step(&mut self, limit: f64) -> Result<(), SimError> {
         // one speed scan serves the time step and the neighbour skin
@@ -725,7 +754,12 @@ impl<const D: usize> Solver<D> {
         self.rheology_inputs();
         self.sleep
             .settle(sleep_prm.as_ref(), &mut self.p, &self.nbr);
-        self.pressure_acceleration();
+        if self.viscous_split_matters(dt) {
+            self.pressure_acceleration();
+        } else {
+            self.pressure_accel.clear();
+            self.pressure_accel.resize(nf, self.gravity);
+        }
         // The viscous system borrows the PPE's matrix and factor buffers for
         // its solve and hands them back: one set serves both systems.
         self.visc_sys.swap_storage(&mut self.ppe_sys);
@@ -1350,6 +1384,70 @@ mod tests {
         for g in (0..nf).filter(|&g| g != f) {
             assert_eq!(s.x_star[fs + g], s.p.pos[fs + g]);
         }
+    }
+
+    /// The incremental split's pressure gradient is skipped only where the
+    /// explicit viscous update serves (water at its Courant step), and there
+    /// the two splits' predictions differ by no more than the bound of
+    /// `viscous_split_matters`, `2 m |g - a| dt` with `m = max(A_ii - 1)`;
+    /// concrete (a stiff viscous operator) keeps the gradient.
+    #[test]
+    fn the_split_is_chosen_by_the_viscous_update_and_differs_within_its_bound() {
+        let concrete = stepped("lflow", 1.0 / 60.0, 5);
+        assert!(concrete.viscous_split_matters(concrete.dt));
+        let mut s = stepped("dam-break", 0.0146, 30);
+        let dt = s.dt;
+        assert!(!s.viscous_split_matters(dt));
+        s.rheology_inputs();
+        s.pressure_acceleration();
+        let incremental = s.pressure_accel.clone();
+        let gravity_after = vec![s.gravity; s.p.n_fluid()];
+        let tol = s.spec.viscosity_tolerance;
+        let rho = s.material.density;
+        let mut predict = |a: &[SVector<f64, 2>]| {
+            let mut u = Vec::new();
+            let st = viscosity::implicit_predict(
+                &s.kernel,
+                &s.p,
+                &s.nbr,
+                &s.p.derived.viscosity,
+                &s.wall_gap,
+                rho,
+                dt,
+                &s.gravity,
+                a,
+                None,
+                tol,
+                &mut s.visc_sys,
+                &mut u,
+            );
+            (u, st)
+        };
+        let (u_inc, st) = predict(&incremental);
+        let (u_ga, _) = predict(&gravity_after);
+        assert_eq!(st.iterations, 0, "water takes the explicit update");
+        // the explicit path reports its bound (2 m)^2 as the residual
+        let m = st.relative_residual.sqrt() / 2.0;
+        let force = incremental
+            .iter()
+            .map(|a| (s.gravity - a).norm())
+            .fold(0.0, f64::max);
+        let bound = 2.0 * m * force * dt;
+        let diff = u_inc
+            .iter()
+            .zip(&u_ga)
+            .map(|(x, y)| (x - y).norm())
+            .fold(0.0, f64::max);
+        assert!(
+            diff > 0.0,
+            "the splits differ where the pressure does not balance gravity"
+        );
+        assert!(
+            diff <= bound * (1.0 + 1e-9),
+            "difference {diff:e} m/s, bound {bound:e} m/s"
+        );
+        // the bound is small against the step's velocity change
+        assert!(bound < 1e-3 * force * dt, "m = {m:e}");
     }
 
     /// The built-in scene `name` at spacing `l0`, after `steps` steps.

@@ -277,6 +277,21 @@ pub fn explicit_residual_bound(m: f64) -> f64 {
     (2.0 * m) * (2.0 * m)
 }
 
+/// Whether the explicit update can be tried at all this step: its residual
+/// bound on a full lattice row with the largest viscosity `eta_max`, doubled
+/// for wall pairs (factor up to 1 + MIRROR_CAP) and compression, is within
+/// `tol` ([`explicit_residual_bound`]). Water at its Courant step passes
+/// (`A_ii - 1` about 1e-4); a yield-stress material never does.
+pub fn explicit_may_suffice(k: &Kernel, eta_max: f64, density: f64, dt: f64, tol: f64) -> bool {
+    let c = dt / density * k.laplacian_coefficient();
+    explicit_residual_bound(2.0 * c * eta_max * k.n0_l) <= tol
+}
+
+/// The largest effective viscosity (0 with no fluid).
+pub fn max_viscosity(eta: &[f64]) -> f64 {
+    eta.iter().fold(0.0f64, |a, &e| a.max(e))
+}
+
 /// Implicit viscous prediction. `pressure_accel[f]` (fluid-indexed) is the
 /// acceleration the pressure is taken to supply this step: `grad p^n / rho`
 /// for the incremental split, `g` for gravity-after (see the module doc).
@@ -327,11 +342,7 @@ pub fn implicit_predict<const D: usize>(
     u_star.resize(nf, SVector::zeros());
     let rhs = |f: usize| -> SVector<f64, D> { p.vel[fs + f] + (gravity - pressure_accel[f]) * dt };
     if awake.is_none() {
-        // A_ii - 1 on a full lattice row with the largest viscosity, doubled
-        // for wall pairs (factor up to 1 + MIRROR_CAP) and compression
-        let eta_max = eta.iter().fold(0.0f64, |a, &e| a.max(e));
-        let estimate = 2.0 * op.c * eta_max * k.n0_l;
-        if explicit_residual_bound(estimate) <= tol {
+        if explicit_may_suffice(k, max_viscosity(eta), density, dt, tol) {
             sys.b.resize(nf, [0.0; D]);
             par::fill(&mut sys.b, |f| rhs(f).into());
             if let Some(stats) = op.explicit(tol, &sys.b, dt, pressure_accel, u_star) {

@@ -1,5 +1,5 @@
 //! Shared by the examples that run one validation row (`film_at`,
-//! `slump_at`): the numeric arguments, the thread pool, and the row printed as
+//! `slump_at`, `dam_at`): the numeric arguments, the thread pool, and the row printed as
 //! pretty JSON (or the error, exit 1).
 use concrete_mps::validate::Row;
 
