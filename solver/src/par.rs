@@ -181,10 +181,10 @@ mod tests {
     fn collect_chunks_keeps_the_serial_order() {
         // some indices push nothing, some two items: chunks of unequal length
         let f = |i: usize, out: &mut Vec<(usize, u8)>| {
-            if i % 3 != 0 {
+            if !i.is_multiple_of(3) {
                 out.push((i, 0));
             }
-            if i % 7 == 0 {
+            if i.is_multiple_of(7) {
                 out.push((i, 1));
             }
         };

@@ -341,13 +341,11 @@ pub fn implicit_predict<const D: usize>(
     };
     u_star.resize(nf, SVector::zeros());
     let rhs = |f: usize| -> SVector<f64, D> { p.vel[fs + f] + (gravity - pressure_accel[f]) * dt };
-    if awake.is_none() {
-        if explicit_may_suffice(k, max_viscosity(eta), density, dt, tol) {
-            sys.b.resize(nf, [0.0; D]);
-            par::fill(&mut sys.b, |f| rhs(f).into());
-            if let Some(stats) = op.explicit(tol, &sys.b, dt, pressure_accel, u_star) {
-                return stats;
-            }
+    if awake.is_none() && explicit_may_suffice(k, max_viscosity(eta), density, dt, tol) {
+        sys.b.resize(nf, [0.0; D]);
+        par::fill(&mut sys.b, |f| rhs(f).into());
+        if let Some(stats) = op.explicit(tol, &sys.b, dt, pressure_accel, u_star) {
+            return stats;
         }
     }
     // unknown k <-> fluid particle f (the identity without sleepers)
