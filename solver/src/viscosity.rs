@@ -206,6 +206,13 @@ struct ViscousOperator<'a, const D: usize> {
     eta: &'a [f64],
     gaps: &'a [f64],
     c: f64,
+    /// The one viscosity of every fluid particle, when they share it (a
+    /// Newtonian fluid): a pair's harmonic mean is then that value, and the
+    /// row takes it without the division (a third of the long operations of
+    /// a water row, with the weight's square root and division). The mean's
+    /// own rounding `(2 e e) / (e + e)` is at most an ulp from `e`, and none at
+    /// water's 1e-3 Pa s (the fingerprints kept their bits).
+    uniform: Option<f64>,
 }
 
 impl<const D: usize> ViscousOperator<'_, D> {
@@ -226,8 +233,13 @@ impl<const D: usize> ViscousOperator<'_, D> {
                 continue;
             }
             let eta_ij = if j >= fs {
-                let (a, b) = (eta[f], eta[j - fs]);
-                2.0 * a * b / (a + b)
+                match self.uniform {
+                    Some(e) => e,
+                    None => {
+                        let (a, b) = (eta[f], eta[j - fs]);
+                        2.0 * a * b / (a + b)
+                    }
+                }
             } else {
                 eta[f] * no_slip_factor(p.depth[j], self.gaps[f])
             };
@@ -287,6 +299,12 @@ pub fn explicit_may_suffice(k: &Kernel, eta_max: f64, density: f64, dt: f64, tol
     explicit_residual_bound(2.0 * c * eta_max * k.n0_l) <= tol
 }
 
+/// The value every entry of `eta` holds, if they hold one (None when empty).
+fn uniform_value(eta: &[f64]) -> Option<f64> {
+    let first = *eta.first()?;
+    eta.iter().all(|&e| e == first).then_some(first)
+}
+
 /// The largest effective viscosity (0 with no fluid).
 pub fn max_viscosity(eta: &[f64]) -> f64 {
     eta.iter().fold(0.0f64, |a, &e| a.max(e))
@@ -338,6 +356,7 @@ pub fn implicit_predict<const D: usize>(
         eta,
         gaps,
         c: dt / density * k.laplacian_coefficient(),
+        uniform: uniform_value(eta),
     };
     u_star.resize(nf, SVector::zeros());
     let rhs = |f: usize| -> SVector<f64, D> { p.vel[fs + f] + (gravity - pressure_accel[f]) * dt };
@@ -401,4 +420,19 @@ pub fn implicit_predict<const D: usize>(
         }
     }
     stats
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_shared_viscosity_is_found_and_a_varied_one_is_not() {
+        assert_eq!(uniform_value(&[1e-3; 5]), Some(1e-3));
+        assert_eq!(uniform_value(&[]), None);
+        assert_eq!(uniform_value(&[50.0, 50.0, 2550.0]), None);
+        // the pair mean it stands for, at water's viscosity, to the bit
+        let e = 1e-3f64;
+        assert_eq!((2.0 * e * e / (e + e)).to_bits(), e.to_bits());
+    }
 }
