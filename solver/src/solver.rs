@@ -1403,28 +1403,8 @@ mod tests {
         let incremental = s.pressure_accel.clone();
         let gravity_after = vec![s.gravity; s.p.n_fluid()];
         let tol = s.spec.viscosity_tolerance;
-        let rho = s.material.density;
-        let mut predict = |a: &[SVector<f64, 2>]| {
-            let mut u = Vec::new();
-            let st = viscosity::implicit_predict(
-                &s.kernel,
-                &s.p,
-                &s.nbr,
-                &s.p.derived.viscosity,
-                &s.wall_gap,
-                rho,
-                dt,
-                &s.gravity,
-                a,
-                None,
-                tol,
-                &mut s.visc_sys,
-                &mut u,
-            );
-            (u, st)
-        };
-        let (u_inc, st) = predict(&incremental);
-        let (u_ga, _) = predict(&gravity_after);
+        let (u_inc, st) = predict_with(&mut s, &incremental, tol);
+        let (u_ga, _) = predict_with(&mut s, &gravity_after, tol);
         assert_eq!(st.iterations, 0, "water takes the explicit update");
         // the explicit path reports its bound (2 m)^2 as the residual
         let m = st.relative_residual.sqrt() / 2.0;
@@ -1678,10 +1658,20 @@ mod tests {
     /// The viscous prediction of `s` at its current state with tolerance
     /// `tol`: (u*, statistics).
     fn predict(s: &mut Solver<2>, tol: f64) -> (Vec<SVector<f64, 2>>, SolveStats) {
-        let dt = s.dt;
         s.measure_shear_rates();
         s.update_rheology_fields();
         s.pressure_acceleration();
+        let a = s.pressure_accel.clone();
+        predict_with(s, &a, tol)
+    }
+
+    /// The viscous prediction of the current state with the pressure
+    /// acceleration `a` (fluid-indexed), into a fresh system.
+    fn predict_with(
+        s: &mut Solver<2>,
+        a: &[SVector<f64, 2>],
+        tol: f64,
+    ) -> (Vec<SVector<f64, 2>>, SolveStats) {
         let mut u = Vec::new();
         let mut sys = MultiSystem::with_incomplete_cholesky();
         let st = viscosity::implicit_predict(
@@ -1691,9 +1681,9 @@ mod tests {
             &s.p.derived.viscosity,
             &s.wall_gap,
             s.material.density,
-            dt,
+            s.dt,
             &s.gravity,
-            &s.pressure_accel,
+            a,
             None,
             tol,
             &mut sys,
