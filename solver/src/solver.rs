@@ -683,16 +683,17 @@ impl<const D: usize> Solver<D> {
     /// Whether this step's viscous prediction needs the scene's splitting
     /// (`solver.viscous_splitting`) and so, for the incremental one, the
     /// pressure gradient at the current positions (a gradient pass over the
-    /// list, about 4 % of a 1e4 water step). It does not when the explicit
+    /// list: 3.1 % of the instructions of a 1e4 water step, about 2 % of its
+    /// wall time). It does not when the explicit
     /// update will serve ([`viscosity::explicit_may_suffice`], no sleepers):
     /// the two splits then differ by `M (g - grad p / rho) dt` with
     /// `M = A - I`, `||M|| <= 2 max(A_ii - 1)`, at most 3e-3 of the step's
     /// velocity change at the explicit bound and 3e-5 of it on the 14.6 mm
     /// dam break (m = 1.3e-5 there, growing as 1/l0;
-    /// `tests::the_split_is_chosen_by_the_viscous_update_and_differs_within_its_bound`),
-    /// so the module doc of `viscosity` (gravity-after's error is
-    /// of the order of the diffusion number) applies: gravity-after is taken and
-    /// the gradient skipped (issue 7: model only what the scene needs).
+    /// `tests::the_split_is_chosen_by_the_viscous_update_and_differs_within_its_bound`):
+    /// gravity-after's error is of the order of the diffusion number (the
+    /// `viscosity` module doc), negligible here, so it is taken and the
+    /// gradient skipped (issue 7: model only what the scene needs).
     /// Measured on the finest validation dam break, over four spacings one
     /// ulp apart: 14.33-14.60 % against 14.20-14.58 % (docs/BENCH.md,
     /// eighteenth session). Should the explicit update then fail its row
