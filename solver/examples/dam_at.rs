@@ -4,19 +4,19 @@
 //! under rounding alone (docs/BENCH.md, eighteenth session), the yardstick
 //! for a change that moves every bit of a water run.
 //!
-//! `dam_at L0 [THREADS]`, e.g. `dam_at 0.00365 1` (the finest validation row is
-//! a / 40 = 0.00365 m).
+//! `dam_at L0 [THREADS]`, e.g. `dam_at 0.0036499999999999996 1`: the finest
+//! validation row, a / 40 in f64. `0.00365` is its neighbour one unit in the
+//! last place up, another draw (14.30 % against 14.53 % in the eighteenth
+//! session).
 #[path = "common/one_row.rs"]
 mod one_row;
 use concrete_mps::validate::dam_break;
-use one_row::arg;
+
+const USAGE: &str = "dam_at L0 [THREADS]";
 
 fn main() {
-    let Some(l0) = arg(1) else {
-        eprintln!("usage: dam_at L0 [THREADS]");
-        std::process::exit(2);
-    };
-    let threads = arg(2).unwrap_or(1.0) as usize;
+    let l0 = one_row::required(1, USAGE);
+    let threads = one_row::threads(2, USAGE);
     one_row::run(threads, &format!("dam break at {l0} m"), || {
         dam_break::one(l0)
     });

@@ -11,13 +11,12 @@ mod one_row;
 use concrete_mps::validate::poiseuille as pz;
 use one_row::arg;
 
+const USAGE: &str = "film_at L0 [BETA] [THREADS] [SHIFTING]";
+
 fn main() {
-    let Some(l0) = arg(1) else {
-        eprintln!("usage: film_at L0 [BETA] [THREADS] [SHIFTING]");
-        std::process::exit(2);
-    };
+    let l0 = one_row::required(1, USAGE);
     let beta = arg(2).unwrap_or(0.02);
-    let threads = arg(3).unwrap_or(1.0) as usize;
+    let threads = one_row::threads(3, USAGE);
     let shifting = arg(4);
     one_row::run(threads, &format!("film at {l0} m"), || {
         pz::flowing_with(l0, beta, pz::PLUG_FRACTION, shifting)

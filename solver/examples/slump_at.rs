@@ -10,13 +10,12 @@ mod one_row;
 use concrete_mps::validate::slump;
 use one_row::arg;
 
+const USAGE: &str = "slump_at L0 [BETA] [THREADS]";
+
 fn main() {
-    let Some(l0) = arg(1) else {
-        eprintln!("usage: slump_at L0 [BETA] [THREADS]");
-        std::process::exit(2);
-    };
+    let l0 = one_row::required(1, USAGE);
     let beta = arg(2).unwrap_or(0.001);
-    let threads = arg(3).unwrap_or(1.0) as usize;
+    let threads = one_row::threads(3, USAGE);
     let v = slump::Variant {
         spacing: l0,
         beta,

@@ -46,6 +46,8 @@ pub mod sleep;
 pub mod solid_cells;
 pub mod solver;
 pub mod spread;
+#[cfg(test)]
+mod test_util;
 pub mod validate;
 pub mod viscosity;
 

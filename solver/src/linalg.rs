@@ -1093,11 +1093,7 @@ mod tests {
         a.mul(&x, &mut ax);
         let mut z = vec![0.0; n];
         ic.apply(&a, &ax, &mut z);
-        let err = z
-            .iter()
-            .zip(&x)
-            .map(|(p, q)| (p - q).abs())
-            .fold(0.0, f64::max);
+        let err = crate::test_util::max_abs_diff(&z, &x);
         assert!(err < 1e-12, "max |M^-1 A x - x| = {err}");
     }
 
@@ -1121,11 +1117,7 @@ mod tests {
         let mut cg = Cg::default();
         let st = cg.solve(&a, &b, &mut x, 1e-12, 10 * n);
         assert!(st.converged, "{st:?}");
-        let err = x
-            .iter()
-            .zip(&x_true)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let err = crate::test_util::max_abs_diff(&x, &x_true);
         assert!(err < 1e-8, "max error {err}");
         // warm start from the solution: zero iterations
         let st2 = cg.solve(&a, &b, &mut x, 1e-10, 10);
@@ -1138,11 +1130,7 @@ mod tests {
             st3.converged && st3.iterations < st.iterations,
             "{st3:?} vs {st:?}"
         );
-        let err = y
-            .iter()
-            .zip(&x_true)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let err = crate::test_util::max_abs_diff(&y, &x_true);
         assert!(err < 1e-8, "max error {err}");
     }
 

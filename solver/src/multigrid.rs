@@ -766,11 +766,7 @@ mod tests {
             let (_, x2) = run(2);
             assert!(st.converged, "{st:?}");
             assert!(x.iter().zip(&x2).all(|(p, q)| p.to_bits() == q.to_bits()));
-            let err = x
-                .iter()
-                .zip(&x_true)
-                .map(|(p, q)| (p - q).abs())
-                .fold(0.0, f64::max);
+            let err = crate::test_util::max_abs_diff(&x, &x_true);
             assert!(err < 1e-6, "max error {err}");
             its.push(st.iterations);
         }

@@ -657,8 +657,9 @@ impl<const D: usize> Solver<D> {
     /// (`viscosity` module doc): incremental, `grad p^n / rho` of the current
     /// pressure at the current positions; gravity-after, `g` (the weight taken
     /// as balanced, so nothing but the old velocity goes through the solve).
-    fn pressure_acceleration(&mut self) {
-        match self.spec.viscous_splitting {
+    /// `split`: the one this step takes ([`Solver::viscous_split`]).
+    fn pressure_acceleration(&mut self, split: crate::scene::ViscousSplitting) {
+        match split {
             crate::scene::ViscousSplitting::GravityAfter => {
                 self.pressure_accel.clear();
                 self.pressure_accel.resize(self.p.n_fluid(), self.gravity);
@@ -680,11 +681,11 @@ impl<const D: usize> Solver<D> {
         }
     }
 
-    /// Whether this step's viscous prediction needs the scene's splitting
-    /// (`solver.viscous_splitting`) and so, for the incremental one, the
+    /// The split this step's viscous prediction takes: the scene's
+    /// (`solver.viscous_splitting`), whose incremental form needs the
     /// pressure gradient at the current positions (a gradient pass over the
     /// list: 3.1 % of the instructions of a 1e4 water step, about 2 % of its
-    /// wall time). It does not when the explicit
+    /// wall time), unless the split does not matter: when the explicit
     /// update will serve ([`viscosity::explicit_may_suffice`], no sleepers):
     /// the two splits then differ by `M (g - grad p / rho) dt` with
     /// `M = A - I`, `||M|| <= 2 max(A_ii - 1)`, at most 3e-3 of the step's
@@ -698,16 +699,20 @@ impl<const D: usize> Solver<D> {
     /// ulp apart: 14.33-14.60 % against 14.20-14.58 % (docs/BENCH.md,
     /// eighteenth session). Should the explicit update then fail its row
     /// bound, the implicit solve takes the gravity-after split for that step.
-    fn viscous_split_matters(&self, dt: f64) -> bool {
-        self.spec.viscous_splitting == crate::scene::ViscousSplitting::Incremental
-            && (self.sleep.unknowns().is_some()
-                || !viscosity::explicit_may_suffice(
-                    &self.kernel,
-                    viscosity::max_viscosity(&self.p.derived.viscosity),
-                    self.material.density,
-                    dt,
-                    self.spec.viscosity_tolerance,
-                ))
+    fn viscous_split(&self, dt: f64) -> crate::scene::ViscousSplitting {
+        let explicit = self.sleep.unknowns().is_none()
+            && viscosity::explicit_may_suffice(
+                &self.kernel,
+                viscosity::max_viscosity(&self.p.derived.viscosity),
+                self.material.density,
+                dt,
+                self.spec.viscosity_tolerance,
+            );
+        if explicit {
+            crate::scene::ViscousSplitting::GravityAfter
+        } else {
+            self.spec.viscous_splitting
+        }
     }
 
     /// One step of at most `limit` seconds.
@@ -755,12 +760,7 @@ impl<const D: usize> Solver<D> {
         self.rheology_inputs();
         self.sleep
             .settle(sleep_prm.as_ref(), &mut self.p, &self.nbr);
-        if self.viscous_split_matters(dt) {
-            self.pressure_acceleration();
-        } else {
-            self.pressure_accel.clear();
-            self.pressure_accel.resize(nf, self.gravity);
-        }
+        self.pressure_acceleration(self.viscous_split(dt));
         // The viscous system borrows the PPE's matrix and factor buffers for
         // its solve and hands them back: one set serves both systems.
         self.visc_sys.swap_storage(&mut self.ppe_sys);
@@ -1390,17 +1390,23 @@ mod tests {
     /// The incremental split's pressure gradient is skipped only where the
     /// explicit viscous update serves (water at its Courant step), and there
     /// the two splits' predictions differ by no more than the bound of
-    /// `viscous_split_matters`, `2 m |g - a| dt` with `m = max(A_ii - 1)`;
+    /// `viscous_split`, `2 m |g - a| dt` with `m = max(A_ii - 1)`;
     /// concrete (a stiff viscous operator) keeps the gradient.
     #[test]
     fn the_split_is_chosen_by_the_viscous_update_and_differs_within_its_bound() {
         let concrete = stepped("lflow", 1.0 / 60.0, 5);
-        assert!(concrete.viscous_split_matters(concrete.dt));
+        assert_eq!(
+            concrete.viscous_split(concrete.dt),
+            crate::scene::ViscousSplitting::Incremental
+        );
         let mut s = stepped("dam-break", 0.0146, 30);
         let dt = s.dt;
-        assert!(!s.viscous_split_matters(dt));
+        assert_eq!(
+            s.viscous_split(dt),
+            crate::scene::ViscousSplitting::GravityAfter
+        );
         s.rheology_inputs();
-        s.pressure_acceleration();
+        s.pressure_acceleration(crate::scene::ViscousSplitting::Incremental);
         let incremental = s.pressure_accel.clone();
         let gravity_after = vec![s.gravity; s.p.n_fluid()];
         let tol = s.spec.viscosity_tolerance;
@@ -1414,11 +1420,7 @@ mod tests {
             .map(|a| (s.gravity - a).norm())
             .fold(0.0, f64::max);
         let bound = 2.0 * m * force * dt;
-        let diff = u_inc
-            .iter()
-            .zip(&u_ga)
-            .map(|(x, y)| (x - y).norm())
-            .fold(0.0, f64::max);
+        let diff = crate::test_util::max_norm_diff(&u_inc, &u_ga);
         assert!(
             diff > 0.0,
             "the splits differ where the pressure does not balance gravity"
@@ -1661,7 +1663,7 @@ mod tests {
     fn predict(s: &mut Solver<2>, tol: f64) -> (Vec<SVector<f64, 2>>, SolveStats) {
         s.measure_shear_rates();
         s.update_rheology_fields();
-        s.pressure_acceleration();
+        s.pressure_acceleration(s.spec.viscous_splitting);
         let a = s.pressure_accel.clone();
         predict_with(s, &a, tol)
     }
@@ -1709,11 +1711,7 @@ mod tests {
             .map(|f| s.p.vel[fs + f].norm())
             .fold(0.0f64, f64::max);
         assert!(scale > 0.1, "the column should be moving: {scale}");
-        let worst = fast
-            .iter()
-            .zip(&exact)
-            .map(|(a, b)| (a - b).norm())
-            .fold(0.0f64, f64::max);
+        let worst = crate::test_util::max_norm_diff(&fast, &exact);
         assert!(
             worst <= 1e-5 * scale,
             "explicit {worst} m/s off, scale {scale}"

@@ -88,6 +88,34 @@ fn quick_bench_report_has_keys_and_positive_numbers() {
     }
 }
 
+/// On the parallel paths (8000 particles: the PPE rows, the fluid range and
+/// the main-body search all above the serial threshold) the two copies of the
+/// paired measurement, one on one thread and one on two, still compute the
+/// same states, which is what makes each round's ratio one of equal work.
+/// Fails if any loop or sum of the step takes its order from the scheduling.
+#[test]
+fn paired_copies_on_one_and_two_threads_stay_on_one_trajectory() {
+    let c = BenchConfig {
+        sizes: vec![8000],
+        threads: vec![1, 2],
+        warmup: 2,
+        steps: 0,
+        realtime: Vec::new(),
+        progress: false,
+        paired_rounds: 2,
+        paired_steps: 2,
+    };
+    let hidden = indicatif::ProgressBar::hidden();
+    let p = concrete_mps::cli::bench::paired_speedup(8000, 2, &c, &hidden);
+    assert!(p.get("error").is_none(), "{p}");
+    assert!(p["particles"].as_u64().expect("particles") > 7000, "{p}");
+    assert_eq!(p["same_trajectory"], true, "{p}");
+    // 2 warm-up steps and two rounds of 2 steps from rest: 2.4 ms of
+    // simulated time when written; far more would mean extra steps
+    let t = p["simulated_s"].as_f64().expect("time");
+    assert!(t > 0.0 && t < 0.0075, "simulated {t} s");
+}
+
 #[test]
 fn growth_exponent_of_a_power_law() {
     let xy: Vec<(f64, f64)> = [1e3, 1e4, 1e5]
