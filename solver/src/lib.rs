@@ -24,6 +24,7 @@
 #[cfg(feature = "cli")]
 pub mod cli;
 pub mod error;
+pub mod gauss_seidel;
 pub mod inlet;
 pub mod kernel;
 pub mod lattice;

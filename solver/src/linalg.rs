@@ -94,6 +94,14 @@ impl Csr {
         (&part.col, &part.ptr)
     }
 
+    /// The column and value arrays of the rows `c CHUNK .. (c+1) CHUNK` and
+    /// the offsets of their rows in them (`ptr[r]..ptr[r + 1]`).
+    #[inline]
+    pub(crate) fn chunk_full(&self, c: usize) -> (&[u32], &[f64], &[u32]) {
+        let part = &self.parts[c];
+        (&part.col, &part.val, &part.ptr)
+    }
+
     /// Heap bytes of the matrix's buffers (capacities).
     pub fn heap_bytes(&self) -> usize {
         vec_bytes(&self.diag)
@@ -332,7 +340,7 @@ where
 }
 
 /// Mask of a block-local column (`par::CHUNK` is a power of two).
-const LOCAL: usize = par::CHUNK - 1;
+pub(crate) const LOCAL: usize = par::CHUNK - 1;
 const _: () = assert!(par::CHUNK.is_power_of_two());
 
 /// The IC(0) factor of one diagonal block. L has A's own sparsity, so it keeps
@@ -585,8 +593,9 @@ pub struct Cg {
     inv_diag: Vec<f64>,
     /// Use the block IC(0) preconditioner (else Jacobi).
     pub incomplete_cholesky: bool,
-    /// Block IC(0) factor of the matrix: the preconditioner, or the multigrid's
-    /// level-0 smoother.
+    /// Block IC(0) factor of the matrix, the preconditioner where the
+    /// multigrid is not used (the multigrid smooths with its own block
+    /// Gauss-Seidel sweeps, `gauss_seidel`).
     ic: BlockIc,
     /// Systems with at least this many rows use the aggregation multigrid
     /// preconditioner instead (`usize::MAX`, the default: never).
@@ -764,7 +773,7 @@ impl Cg {
 
     fn precondition(&mut self, a: &Csr) {
         if self.use_mg {
-            self.mg.apply(a, &self.ic, &self.r, &mut self.z);
+            self.mg.apply(a, &self.r, &mut self.z);
         } else if self.incomplete_cholesky {
             self.ic.apply(a, &self.r, &mut self.z);
         } else {
@@ -937,8 +946,7 @@ impl Cg {
         let n = a.rows();
         self.use_mg = n >= self.multigrid_min_rows;
         if self.use_mg {
-            // the IC(0) buffers smooth level 0 (one factor of `a` either way)
-            self.mg.setup(a, &mut self.ic);
+            self.mg.setup(a);
         } else if self.incomplete_cholesky {
             self.ic.refactor(a);
         } else {
@@ -1051,7 +1059,11 @@ impl Cg {
 /// Run `solve(block, first_row, rows)` on the `par::CHUNK`-row blocks of
 /// `z[..n]`: serially below `par::SERIAL_BELOW` rows, else on the rayon pool.
 /// The blocks are independent, so the result does not depend on the threads.
-fn for_each_block<T: Send>(n: usize, z: &mut [T], solve: impl Fn(usize, usize, &mut [T]) + Sync) {
+pub(crate) fn for_each_block<T: Send>(
+    n: usize,
+    z: &mut [T],
+    solve: impl Fn(usize, usize, &mut [T]) + Sync,
+) {
     if n < par::SERIAL_BELOW {
         for (b, zb) in z[..n].chunks_mut(par::CHUNK).enumerate() {
             solve(b, b * par::CHUNK, zb);

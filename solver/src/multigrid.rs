@@ -14,10 +14,14 @@
 //!   neighbours, so the coarsening is about 3 per axis, like a geometric grid.
 //!   Rows without off-diagonals (Dirichlet rows) get no aggregate.
 //! - Prolongation P piecewise constant; Galerkin coarse matrix `P^T A P`.
-//! - Symmetric V-cycle: smoothing with the block IC(0) of each level before and
-//!   after the coarse correction, which is scaled by [`OVERCORRECTION`] (the
-//!   same symmetric M both times, so the preconditioner is symmetric positive
-//!   definite, as CG needs), a dense Cholesky solve on the coarsest level.
+//! - Symmetric V-cycle: a forward block Gauss-Seidel sweep of each level before
+//!   the coarse correction and the backward sweep after it
+//!   ([`crate::gauss_seidel`]: the adjoint pair, so the preconditioner is
+//!   symmetric positive definite, as CG needs), the correction scaled by
+//!   [`OVERCORRECTION`], a dense Cholesky solve on the coarsest level. Until
+//!   the nineteenth session every level smoothed with its block IC(0) factor
+//!   before and after; the sweeps need no factor and do half an IC(0) apply's
+//!   work, and the iterations per step stayed about the same (docs/BENCH.md).
 //! - A W-cycle for large, deep hierarchies ([`W_CYCLE_ROWS`] rows and
 //!   [`W_CYCLE_LEVELS`] levels or more): each level with two or more levels
 //!   below it corrects twice with the next one.
@@ -25,7 +29,8 @@
 //! Determinism: aggregation is serial; every parallel loop writes disjoint outputs
 //! or sums in fixed order, so the result is bit-identical on any thread count.
 
-use crate::linalg::{BlockIc, Csr};
+use crate::gauss_seidel::BlockGs;
+use crate::linalg::Csr;
 use crate::mem::vec_bytes;
 use crate::par;
 
@@ -309,13 +314,13 @@ pub struct Multigrid {
     coarse: Vec<Csr>,
     /// `aggs[l]` maps level l to level l + 1.
     aggs: Vec<Aggregation>,
-    /// Smoother of every level from 1 on but the coarsest (and of the coarsest
-    /// when `coarsest_by_smoother`), level l at l - 1; the caller owns level 0's.
-    smoothers: Vec<BlockIc>,
+    /// `smoothers[l]` smooths level l: every level but the coarsest (and the
+    /// coarsest when `coarsest_by_smoother`).
+    smoothers: Vec<BlockGs>,
     direct: DenseCholesky,
     /// The coarsest level is too large for the dense factor (coarsening stalled,
     /// e.g. on the decoupled wall rows of a pour scene that holds no fluid yet):
-    /// it is solved approximately by its IC(0) smoother instead.
+    /// it is solved approximately by its symmetric Gauss-Seidel sweep instead.
     coarsest_by_smoother: bool,
     bufs: Vec<LevelBuf>,
     levels: usize,
@@ -325,7 +330,7 @@ pub struct Multigrid {
 }
 
 impl Multigrid {
-    /// Heap bytes of the hierarchy (capacities): smoothers of the coarse levels, coarse matrices,
+    /// Heap bytes of the hierarchy (capacities): smoothers, coarse matrices,
     /// aggregations, dense factor and level vectors.
     pub fn heap_bytes(&self) -> usize {
         let aggs: usize = self
@@ -336,7 +341,7 @@ impl Multigrid {
         let bufs: usize = self.bufs.iter().map(LevelBuf::heap_bytes).sum();
         self.smoothers
             .iter()
-            .map(BlockIc::heap_bytes)
+            .map(BlockGs::heap_bytes)
             .sum::<usize>()
             + self.coarse.iter().map(Csr::heap_bytes).sum::<usize>()
             + aggs
@@ -344,12 +349,12 @@ impl Multigrid {
             + vec_bytes(&self.direct.l)
     }
 
-    /// Heap bytes of level 0 alone: its aggregation and vectors (its smoother
-    /// is the caller's).
+    /// Heap bytes of level 0 alone: its smoother, aggregation and vectors.
     pub fn level0_bytes(&self) -> usize {
         self.aggs.first().map_or(0, |a| {
             vec_bytes(&a.of) + vec_bytes(&a.ptr) + vec_bytes(&a.rows)
         }) + self.bufs.first().map_or(0, LevelBuf::heap_bytes)
+            + self.smoothers.first().map_or(0, BlockGs::heap_bytes)
     }
 
     /// Number of levels of the last setup (1 = direct solve only).
@@ -358,10 +363,7 @@ impl Multigrid {
     }
 
     /// Build the hierarchy of `a` (symmetric, positive definite M-matrix).
-    /// `level0` receives the smoother of `a` itself: the caller owns that
-    /// factor (a [`crate::linalg::Cg`] keeps its IC(0) buffers there, so one
-    /// factor of the caller's matrix exists whichever preconditioner it uses).
-    pub fn setup(&mut self, a: &Csr, level0: &mut BlockIc) {
+    pub fn setup(&mut self, a: &Csr) {
         let rows = a.rows();
         let mut l = 0;
         loop {
@@ -376,19 +378,19 @@ impl Multigrid {
                     }
                     // Every level above COARSE_MAX rows needs its smoother,
                     // whatever the aggregation finds. The aggregation is
-                    // serial and the factor parallel by blocks, and neither
-                    // reads the other, so they run side by side: two threads
-                    // overlap them (issue 7: on one thread the 1e5 dam break's
-                    // level 0 aggregates in 4.2-6.5 ms and factors in
-                    // 11.2-14.7 ms), one thread runs them in turn. Each keeps
-                    // its own bits.
+                    // serial and the smoother's setup parallel by blocks, and
+                    // neither reads the other, so they run side by side on two
+                    // threads and in turn on one. Each keeps its own bits.
+                    if self.smoothers.len() <= l {
+                        self.smoothers.push(BlockGs::default());
+                    }
                     let agg = &mut self.aggs[l];
-                    let sm = Self::smoother_mut(&mut self.smoothers, l, level0);
+                    let sm = &mut self.smoothers[l];
                     let nc = if n < par::SERIAL_BELOW {
-                        sm.refactor(al);
+                        sm.setup(al);
                         agg.build(al)
                     } else {
-                        rayon::join(|| agg.build(al), || sm.refactor(al)).0
+                        rayon::join(|| agg.build(al), || sm.setup(al)).0
                     };
                     if nc == 0 || nc as f64 > MIN_REDUCTION * n as f64 {
                         (n, None)
@@ -409,7 +411,7 @@ impl Multigrid {
                 None if n > COARSE_MAX => {
                     // A dense factor of n rows costs n^3 / 3: with a stalled
                     // coarsening at 2e4 rows that was minutes per step. The
-                    // smoother, factored above, solves this level instead.
+                    // smoother, set up above, solves this level instead.
                     self.coarsest_by_smoother = true;
                     self.levels = l + 1;
                     self.size_w_cycle_buffers(rows);
@@ -458,31 +460,14 @@ impl Multigrid {
         }
     }
 
-    /// The smoother of level l: `level0` for the caller's matrix, else
-    /// `smoothers[l - 1]` (grown on first use).
-    fn smoother_mut<'a>(
-        smoothers: &'a mut Vec<BlockIc>,
-        l: usize,
-        level0: &'a mut BlockIc,
-    ) -> &'a mut BlockIc {
-        if l == 0 {
-            return level0;
-        }
-        if smoothers.len() < l {
-            smoothers.resize_with(l, BlockIc::default);
-        }
-        &mut smoothers[l - 1]
-    }
-
-    /// z = B r, one V-cycle from zero (B symmetric positive definite), with
-    /// `level0` the smoother that [`Multigrid::setup`] factored for `a`.
-    pub fn apply(&mut self, a: &Csr, level0: &BlockIc, r: &[f64], z: &mut [f64]) {
+    /// z = B r, one V-cycle from zero (B symmetric positive definite), `a` the
+    /// matrix of the last [`Multigrid::setup`].
+    pub fn apply(&mut self, a: &Csr, r: &[f64], z: &mut [f64]) {
         let n = a.rows();
         self.bufs[0].b[..n].copy_from_slice(&r[..n]);
         let ctx = Ctx {
             coarse: &self.coarse,
             aggs: &self.aggs,
-            level0,
             smoothers: &self.smoothers,
             direct: &self.direct,
             coarsest_by_smoother: self.coarsest_by_smoother,
@@ -498,9 +483,7 @@ impl Multigrid {
 struct Ctx<'a> {
     coarse: &'a [Csr],
     aggs: &'a [Aggregation],
-    /// Smoother of level 0; `smoothers[l - 1]` of level l >= 1.
-    level0: &'a BlockIc,
-    smoothers: &'a [BlockIc],
+    smoothers: &'a [BlockGs],
     direct: &'a DenseCholesky,
     coarsest_by_smoother: bool,
     levels: usize,
@@ -508,15 +491,6 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    /// The smoother of level l.
-    fn smoother(&self, l: usize) -> &BlockIc {
-        if l == 0 {
-            self.level0
-        } else {
-            &self.smoothers[l - 1]
-        }
-    }
-
     /// bufs[0].x = B_l bufs[0].b on level l with matrix `a`.
     fn cycle(&self, l: usize, a: &Csr, bufs: &mut [LevelBuf]) {
         let (cur, rest) = match bufs.split_first_mut() {
@@ -525,21 +499,20 @@ impl Ctx<'_> {
         };
         if l + 1 == self.levels {
             if self.coarsest_by_smoother {
-                self.smoother(l).apply(a, &cur.b, &mut cur.x);
+                self.smoothers[l].symmetric(a, &cur.b, &mut cur.x);
             } else {
                 self.direct.solve(&cur.b, &mut cur.x);
             }
             return;
         }
-        let sm = self.smoother(l);
+        let sm = &self.smoothers[l];
         let agg = &self.aggs[l];
-        // pre-smoothing from zero: x = M^-1 b
-        sm.apply(a, &cur.b, &mut cur.x);
-        // residual, restricted: b_c[I] = sum_{i in I} (b - A x)_i
-        {
-            let (b, x) = (&cur.b, &cur.x);
-            par::fill(&mut cur.r, |i| b[i] - a.row_times(i, x));
-        }
+        // pre-smoothing from zero: x = M^-1 b (forward sweep)
+        sm.forward(a, &cur.b, &mut cur.x);
+        // residual, restricted: b_c[I] = sum_{i in I} (b - A x)_i, the
+        // residual from the sweep's upper half (`BlockGs::forward_residual`:
+        // 3.2 % of the 1e4 dam break's instructions against the full product)
+        sm.forward_residual(a, &cur.x, &mut cur.r);
         let next = &mut rest[0];
         {
             let r = &cur.r;
@@ -570,12 +543,12 @@ impl Ctx<'_> {
                 }
             });
         }
-        // post-smoothing: x += M^-1 (b - A x)
+        // post-smoothing: x += M^-T (b - A x) (backward sweep)
         {
             let (b, x) = (&cur.b, &cur.x);
             par::fill(&mut cur.r, |i| b[i] - a.row_times(i, x));
         }
-        sm.apply(a, &cur.r, &mut cur.t);
+        sm.backward(a, &cur.r, &mut cur.t);
         let t = &cur.t;
         par::update(&mut cur.x, |i, xi| *xi += t[i]);
     }
@@ -594,7 +567,7 @@ mod tests {
         let n = 20_000;
         let a = Csr::assemble(n, |_, _| 2.0);
         let mut mg = Multigrid::default();
-        mg.setup(&a, &mut BlockIc::default());
+        mg.setup(&a);
         assert_eq!(mg.levels(), 1);
         assert!(mg.coarsest_by_smoother);
         assert_eq!(
@@ -708,8 +681,7 @@ mod tests {
         let m = 200;
         let a = poisson(m);
         let mut mg = Multigrid::default();
-        let mut level0 = BlockIc::default();
-        mg.setup(&a, &mut level0);
+        mg.setup(&a);
         assert!(
             m * m >= W_CYCLE_ROWS && mg.levels() >= W_CYCLE_LEVELS,
             "{} levels",
@@ -727,7 +699,7 @@ mod tests {
             .iter()
             .map(|v| {
                 let mut z = vec![0.0; n];
-                mg.apply(&a, &level0, v, &mut z);
+                mg.apply(&a, v, &mut z);
                 z
             })
             .collect();
@@ -771,9 +743,12 @@ mod tests {
             its.push(st.iterations);
         }
         eprintln!("multigrid CG iterations on 40^2 .. 320^2: {its:?}");
-        // measured 14 / 16 / 14 / 15 (160^2 and 320^2 rows take W-cycles, in
-        // 4 and 5 levels); with V-cycles only 14 / 16 / 18 / 22, and without the
-        // over-correction 17 / 22 / 30 on the first three
+        // measured 22 / 24 / 20 / 19 with the Gauss-Seidel sweeps (160^2 and
+        // 320^2 rows take W-cycles, in 4 and 5 levels); 14 / 16 / 14 / 15 with
+        // the block IC(0) smoother before the nineteenth session, which with
+        // V-cycles only took 14 / 16 / 18 / 22, and without the over-correction
+        // 17 / 22 / 30 on the first three (on the MPS matrices the sweeps take
+        // about as many iterations as IC(0) did: docs/BENCH.md)
         assert!(
             its[2] <= its[0] + its[0] / 2 && its[3] <= its[0] + 3,
             "iterations {its:?}"
