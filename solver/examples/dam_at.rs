@@ -7,7 +7,8 @@
 //! `dam_at L0 [THREADS]`, e.g. `dam_at 0.0036499999999999996 1`: the finest
 //! validation row, a / 40 in f64. `0.00365` is its neighbour one unit in the
 //! last place up, another draw (14.30 % against 14.53 % in the eighteenth
-//! session).
+//! session; 14.75 % against 14.57 % with the nineteenth session's
+//! Gauss-Seidel smoother).
 #[path = "common/one_row.rs"]
 mod one_row;
 use concrete_mps::validate::dam_break;
