@@ -24,9 +24,7 @@
 //! entries start, split at the diagonal and end, and takes the diagonal's
 //! reciprocal. Measured in the nineteenth session (docs/BENCH.md).
 
-use rayon::prelude::*;
-
-use crate::linalg::{for_each_block, Csr, LOCAL};
+use crate::linalg::{for_each_block, set_up_blocks, Csr, LOCAL};
 use crate::mem::vec_bytes;
 use crate::par;
 
@@ -119,26 +117,8 @@ impl BlockGs {
 
     /// Set up the sweeps of `a` in this smoother's buffers.
     pub fn setup(&mut self, a: &Csr) {
-        let n = a.rows();
-        self.n = n;
-        let nb = n.div_ceil(par::CHUNK);
-        if self.blocks.len() < nb {
-            self.blocks.resize_with(nb, Default::default);
-        }
-        let go = |b: usize, blk: &mut GsBlock| {
-            let lo = b * par::CHUNK;
-            blk.setup(a, lo, (lo + par::CHUNK).min(n));
-        };
-        if n < par::SERIAL_BELOW {
-            for (b, blk) in self.blocks[..nb].iter_mut().enumerate() {
-                go(b, blk);
-            }
-        } else {
-            self.blocks[..nb]
-                .par_iter_mut()
-                .enumerate()
-                .for_each(|(b, blk)| go(b, blk));
-        }
+        self.n = a.rows();
+        set_up_blocks(&mut self.blocks, self.n, |blk, lo, hi| blk.setup(a, lo, hi));
     }
 
     /// z = M^-1 r, the forward sweep from zero (pre-smoothing).
@@ -254,20 +234,10 @@ mod tests {
         let r: Vec<f64> = (0..n).map(|i| ((i * 37) % 11) as f64 - 5.0).collect();
         let mut z = vec![0.0; n];
         gs.forward(&a, &r, &mut z);
-        let back = triangle_times(&a, &z, true);
-        let err = r
-            .iter()
-            .zip(&back)
-            .map(|(p, q)| (p - q).abs())
-            .fold(0.0, f64::max);
+        let err = crate::test_util::max_abs_diff(&r, &triangle_times(&a, &z, true));
         assert!(err < 1e-10, "forward: {err}");
         gs.backward(&a, &r, &mut z);
-        let back = triangle_times(&a, &z, false);
-        let err = r
-            .iter()
-            .zip(&back)
-            .map(|(p, q)| (p - q).abs())
-            .fold(0.0, f64::max);
+        let err = crate::test_util::max_abs_diff(&r, &triangle_times(&a, &z, false));
         assert!(err < 1e-10, "backward: {err}");
     }
 

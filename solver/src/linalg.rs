@@ -532,26 +532,10 @@ impl BlockIc {
 
     /// Factor `a` into this preconditioner's buffers.
     pub fn refactor(&mut self, a: &Csr) {
-        let n = a.rows();
-        self.n = n;
-        let nb = n.div_ceil(par::CHUNK);
-        if self.blocks.len() < nb {
-            self.blocks.resize_with(nb, Default::default);
-        }
-        let go = |b: usize, blk: &mut IcBlock| {
-            let lo = b * par::CHUNK;
-            blk.factor(a, lo, (lo + par::CHUNK).min(n));
-        };
-        if n < par::SERIAL_BELOW {
-            for (b, blk) in self.blocks[..nb].iter_mut().enumerate() {
-                go(b, blk);
-            }
-        } else {
-            self.blocks[..nb]
-                .par_iter_mut()
-                .enumerate()
-                .for_each(|(b, blk)| go(b, blk));
-        }
+        self.n = a.rows();
+        set_up_blocks(&mut self.blocks, self.n, |blk, lo, hi| {
+            blk.factor(a, lo, hi)
+        });
     }
 
     /// z = (L L^T)^-1 r, block by block; `a` is the matrix this factor was
@@ -1053,6 +1037,35 @@ impl Cg {
             relative_residual: res / b_norm,
             converged: res <= tol * b_norm,
         }
+    }
+}
+
+/// `set_up(block, lo, hi)` for the `par::CHUNK`-row blocks `lo..hi` of `n`
+/// rows, `blocks` grown to their number (kept across set-ups): serially below
+/// `par::SERIAL_BELOW` rows, else on the rayon pool. Each block writes only
+/// its own buffers, so the result does not depend on the threads.
+pub(crate) fn set_up_blocks<B: Default + Send>(
+    blocks: &mut Vec<B>,
+    n: usize,
+    set_up: impl Fn(&mut B, usize, usize) + Sync,
+) {
+    let nb = n.div_ceil(par::CHUNK);
+    if blocks.len() < nb {
+        blocks.resize_with(nb, Default::default);
+    }
+    let go = |b: usize, blk: &mut B| {
+        let lo = b * par::CHUNK;
+        set_up(blk, lo, (lo + par::CHUNK).min(n));
+    };
+    if n < par::SERIAL_BELOW {
+        for (b, blk) in blocks[..nb].iter_mut().enumerate() {
+            go(b, blk);
+        }
+    } else {
+        blocks[..nb]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(b, blk)| go(b, blk));
     }
 }
 
