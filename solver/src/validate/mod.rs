@@ -247,6 +247,42 @@ pub fn observed_order(points: &[(f64, f64)]) -> Option<f64> {
 mod tests {
     use super::*;
 
+    /// A row read back from `validation.json` (`validate --from-json`) keeps
+    /// every bit of its figures, its extra fields included. The finest
+    /// dam-break spacing, a / 40 = 0.0036499999999999996 in f64, came back one
+    /// unit in the last place off (0.00365) before serde_json parsed floats
+    /// exactly (`float_roundtrip`), so the re-rendered docs named another
+    /// spacing than the run's.
+    #[test]
+    fn a_row_survives_its_json_bit_for_bit() {
+        let a = 0.146f64;
+        let mut row = Row {
+            case: "dam-break".into(),
+            spacing_m: a / 40.0,
+            particles: 3200,
+            wall_particles: 1752,
+            steps: 581,
+            wall_time_s: 7.129704373,
+            error: Some(0.14570807470129826),
+            threshold: Some(0.1),
+            passed: Some(false),
+            ppe_iterations_mean: Some(9.805507745266782),
+            end_time_s: 0.5,
+            beta: None,
+            model: Some("newtonian".into()),
+            extra: BTreeMap::new(),
+            note: String::new(),
+        };
+        row.extra.insert(
+            "worst".into(),
+            serde_json::Value::from(0.20561234567890123f64),
+        );
+        let text = serde_json::to_string(&row).unwrap();
+        let back: Row = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.spacing_m.to_bits(), row.spacing_m.to_bits(), "{text}");
+        assert_eq!(back, row);
+    }
+
     #[test]
     fn order_of_a_second_order_sequence() {
         let p = observed_order(&[(0.04, 0.16), (0.02, 0.04), (0.01, 0.01)]).unwrap();
