@@ -1,4 +1,5 @@
-//! Block Gauss-Seidel smoother of the PPE's aggregation multigrid (issue 7).
+//! Block Gauss-Seidel smoother of the PPE's aggregation multigrid in 2D
+//! (issue 7; 3D keeps block IC(0), `multigrid::Smoother`).
 //!
 //! The rows are cut into the fixed blocks of `par::CHUNK` rows that the
 //! matrix is stored in (particles are sorted by cell, so a block is a compact

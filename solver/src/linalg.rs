@@ -13,7 +13,7 @@
 use rayon::prelude::*;
 
 use crate::mem::vec_bytes;
-use crate::multigrid::Multigrid;
+use crate::multigrid::{Multigrid, Smoother};
 use crate::par;
 
 /// The rows `c CHUNK .. (c+1) CHUNK` of a matrix: local row pointers and entries.
@@ -584,6 +584,8 @@ pub struct Cg {
     /// Systems with at least this many rows use the aggregation multigrid
     /// preconditioner instead (`usize::MAX`, the default: never).
     pub multigrid_min_rows: usize,
+    /// The multigrid's smoother (Gauss-Seidel sweeps by default).
+    pub multigrid_smoother: Smoother,
     mg: Multigrid,
     use_mg: bool,
 }
@@ -600,6 +602,7 @@ impl Default for Cg {
             incomplete_cholesky: false,
             ic: BlockIc::default(),
             multigrid_min_rows: usize::MAX,
+            multigrid_smoother: Smoother::default(),
             mg: Multigrid::default(),
             use_mg: false,
         }
@@ -930,6 +933,7 @@ impl Cg {
         let n = a.rows();
         self.use_mg = n >= self.multigrid_min_rows;
         if self.use_mg {
+            self.mg.smoother = self.multigrid_smoother;
             self.mg.setup(a);
         } else if self.incomplete_cholesky {
             self.ic.refactor(a);

@@ -17,11 +17,12 @@
 //! - Symmetric V-cycle: a forward block Gauss-Seidel sweep of each level before
 //!   the coarse correction and the backward sweep after it
 //!   ([`crate::gauss_seidel`]: the adjoint pair, so the preconditioner is
-//!   symmetric positive definite, as CG needs), the correction scaled by
-//!   [`OVERCORRECTION`], a dense Cholesky solve on the coarsest level. Until
-//!   the nineteenth session every level smoothed with its block IC(0) factor
-//!   before and after; the sweeps need no factor and do half an IC(0) apply's
-//!   work, and the iterations per step stayed about the same (docs/BENCH.md).
+//!   symmetric positive definite, as CG needs), or the level's block IC(0)
+//!   factor before and after ([`Smoother`]: the sweeps in 2D, IC(0) in 3D),
+//!   the correction scaled by [`OVERCORRECTION`], a dense Cholesky solve on
+//!   the coarsest level. Until the nineteenth session every level smoothed
+//!   with IC(0); the sweeps need no factor and do half an IC(0) apply's work,
+//!   and in 2D the iterations per step stayed about the same (docs/BENCH.md).
 //! - A W-cycle for large, deep hierarchies ([`W_CYCLE_ROWS`] rows and
 //!   [`W_CYCLE_LEVELS`] levels or more): each level with two or more levels
 //!   below it corrects twice with the next one.
@@ -30,7 +31,7 @@
 //! or sums in fixed order, so the result is bit-identical on any thread count.
 
 use crate::gauss_seidel::BlockGs;
-use crate::linalg::Csr;
+use crate::linalg::{BlockIc, Csr};
 use crate::mem::vec_bytes;
 use crate::par;
 
@@ -307,6 +308,98 @@ impl Aggregation {
     }
 }
 
+/// The smoother of every level ([`Multigrid::smoother`]).
+///
+/// Block Gauss-Seidel sweeps for the 2D PPE, block IC(0) for 3D, chosen by
+/// the solver from the dimension. Measured (nineteenth session,
+/// docs/BENCH.md): on the 2D dam break the sweeps take 11 % fewer
+/// instructions at 1e4 particles and 19 % fewer at 1e5 (PPE iterations per
+/// step 7.2 -> 9.0 and 8.0 -> 8.0); on the 3D dam break of `examples/bench3d 1
+/// 1e5` (about 100 neighbours per row, coarsening by about 27 per level) the
+/// PPE took 10-17 % longer with them in four concurrent pairs, so 3D keeps
+/// IC(0) and its bits.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Smoother {
+    /// A forward block Gauss-Seidel sweep before the coarse correction, the
+    /// backward sweep after it ([`crate::gauss_seidel`]).
+    #[default]
+    GaussSeidel,
+    /// The level's block IC(0) factor before and after (the smoother of
+    /// every level until the nineteenth session).
+    IncompleteCholesky,
+}
+
+/// One level's smoother, of the kind [`Multigrid::smoother`] chose.
+#[derive(Debug, Clone)]
+enum LevelSmoother {
+    Gs(BlockGs),
+    Ic(BlockIc),
+}
+
+impl LevelSmoother {
+    fn new(kind: Smoother) -> LevelSmoother {
+        match kind {
+            Smoother::GaussSeidel => LevelSmoother::Gs(BlockGs::default()),
+            Smoother::IncompleteCholesky => LevelSmoother::Ic(BlockIc::default()),
+        }
+    }
+
+    fn kind(&self) -> Smoother {
+        match self {
+            LevelSmoother::Gs(_) => Smoother::GaussSeidel,
+            LevelSmoother::Ic(_) => Smoother::IncompleteCholesky,
+        }
+    }
+
+    fn heap_bytes(&self) -> usize {
+        match self {
+            LevelSmoother::Gs(g) => g.heap_bytes(),
+            LevelSmoother::Ic(f) => f.heap_bytes(),
+        }
+    }
+
+    fn setup(&mut self, a: &Csr) {
+        match self {
+            LevelSmoother::Gs(g) => g.setup(a),
+            LevelSmoother::Ic(f) => f.refactor(a),
+        }
+    }
+
+    /// Pre-smoothing from zero, `x = M^-1 b`, and the residual `r = b - A x`.
+    fn pre(&self, a: &Csr, b: &[f64], x: &mut [f64], r: &mut [f64]) {
+        match self {
+            LevelSmoother::Gs(g) => {
+                g.forward(a, b, x);
+                // from the sweep's upper half (`BlockGs::forward_residual`:
+                // 3.2 % of the 1e4 dam break's instructions against the full product)
+                g.forward_residual(a, x, r);
+            }
+            LevelSmoother::Ic(f) => {
+                f.apply(a, b, x);
+                let x: &[f64] = x;
+                par::fill(r, |i| b[i] - a.row_times(i, x));
+            }
+        }
+    }
+
+    /// Post-smoothing of the residual `r`: `t = M^-T r`.
+    fn post(&self, a: &Csr, r: &[f64], t: &mut [f64]) {
+        match self {
+            LevelSmoother::Gs(g) => g.backward(a, r, t),
+            LevelSmoother::Ic(f) => f.apply(a, r, t),
+        }
+    }
+
+    /// A symmetric positive definite approximate solve (a coarsest level
+    /// without its dense factor).
+    fn solve(&self, a: &Csr, b: &[f64], x: &mut [f64]) {
+        match self {
+            LevelSmoother::Gs(g) => g.symmetric(a, b, x),
+            LevelSmoother::Ic(f) => f.apply(a, b, x),
+        }
+    }
+}
+
 /// Aggregation-AMG V-cycle preconditioner; all buffers are reused across setups.
 #[derive(Debug, Clone, Default)]
 pub struct Multigrid {
@@ -314,9 +407,11 @@ pub struct Multigrid {
     coarse: Vec<Csr>,
     /// `aggs[l]` maps level l to level l + 1.
     aggs: Vec<Aggregation>,
+    /// The kind of smoother of every level (set before [`Multigrid::setup`]).
+    pub smoother: Smoother,
     /// `smoothers[l]` smooths level l: every level but the coarsest (and the
     /// coarsest when `coarsest_by_smoother`).
-    smoothers: Vec<BlockGs>,
+    smoothers: Vec<LevelSmoother>,
     direct: DenseCholesky,
     /// The coarsest level is too large for the dense factor (coarsening stalled,
     /// e.g. on the decoupled wall rows of a pour scene that holds no fluid yet):
@@ -341,7 +436,7 @@ impl Multigrid {
         let bufs: usize = self.bufs.iter().map(LevelBuf::heap_bytes).sum();
         self.smoothers
             .iter()
-            .map(BlockGs::heap_bytes)
+            .map(LevelSmoother::heap_bytes)
             .sum::<usize>()
             + self.coarse.iter().map(Csr::heap_bytes).sum::<usize>()
             + aggs
@@ -354,7 +449,7 @@ impl Multigrid {
         self.aggs.first().map_or(0, |a| {
             vec_bytes(&a.of) + vec_bytes(&a.ptr) + vec_bytes(&a.rows)
         }) + self.bufs.first().map_or(0, LevelBuf::heap_bytes)
-            + self.smoothers.first().map_or(0, BlockGs::heap_bytes)
+            + self.smoothers.first().map_or(0, LevelSmoother::heap_bytes)
     }
 
     /// Number of levels of the last setup (1 = direct solve only).
@@ -381,8 +476,11 @@ impl Multigrid {
                     // serial and the smoother's setup parallel by blocks, and
                     // neither reads the other, so they run side by side on two
                     // threads and in turn on one. Each keeps its own bits.
+                    let kind = self.smoother;
                     if self.smoothers.len() <= l {
-                        self.smoothers.push(BlockGs::default());
+                        self.smoothers.push(LevelSmoother::new(kind));
+                    } else if self.smoothers[l].kind() != kind {
+                        self.smoothers[l] = LevelSmoother::new(kind);
                     }
                     let agg = &mut self.aggs[l];
                     let sm = &mut self.smoothers[l];
@@ -483,7 +581,7 @@ impl Multigrid {
 struct Ctx<'a> {
     coarse: &'a [Csr],
     aggs: &'a [Aggregation],
-    smoothers: &'a [BlockGs],
+    smoothers: &'a [LevelSmoother],
     direct: &'a DenseCholesky,
     coarsest_by_smoother: bool,
     levels: usize,
@@ -499,7 +597,7 @@ impl Ctx<'_> {
         };
         if l + 1 == self.levels {
             if self.coarsest_by_smoother {
-                self.smoothers[l].symmetric(a, &cur.b, &mut cur.x);
+                self.smoothers[l].solve(a, &cur.b, &mut cur.x);
             } else {
                 self.direct.solve(&cur.b, &mut cur.x);
             }
@@ -507,12 +605,9 @@ impl Ctx<'_> {
         }
         let sm = &self.smoothers[l];
         let agg = &self.aggs[l];
-        // pre-smoothing from zero: x = M^-1 b (forward sweep)
-        sm.forward(a, &cur.b, &mut cur.x);
-        // residual, restricted: b_c[I] = sum_{i in I} (b - A x)_i, the
-        // residual from the sweep's upper half (`BlockGs::forward_residual`:
-        // 3.2 % of the 1e4 dam break's instructions against the full product)
-        sm.forward_residual(a, &cur.x, &mut cur.r);
+        // pre-smoothing from zero, x = M^-1 b, and the residual r = b - A x
+        sm.pre(a, &cur.b, &mut cur.x, &mut cur.r);
+        // restricted: b_c[I] = sum_{i in I} r_i
         let next = &mut rest[0];
         {
             let r = &cur.r;
@@ -543,12 +638,12 @@ impl Ctx<'_> {
                 }
             });
         }
-        // post-smoothing: x += M^-T (b - A x) (backward sweep)
+        // post-smoothing: x += M^-T (b - A x)
         {
             let (b, x) = (&cur.b, &cur.x);
             par::fill(&mut cur.r, |i| b[i] - a.row_times(i, x));
         }
-        sm.backward(a, &cur.r, &mut cur.t);
+        sm.post(a, &cur.r, &mut cur.t);
         let t = &cur.t;
         par::update(&mut cur.x, |i, xi| *xi += t[i]);
     }
@@ -678,9 +773,18 @@ mod tests {
     /// the test below (36 / 43 at 160^2 / 320^2).
     #[test]
     fn the_w_cycle_is_symmetric_and_positive_definite() {
+        for smoother in [Smoother::GaussSeidel, Smoother::IncompleteCholesky] {
+            w_cycle_is_symmetric_and_positive_definite(smoother);
+        }
+    }
+
+    fn w_cycle_is_symmetric_and_positive_definite(smoother: Smoother) {
         let m = 200;
         let a = poisson(m);
-        let mut mg = Multigrid::default();
+        let mut mg = Multigrid {
+            smoother,
+            ..Default::default()
+        };
         mg.setup(&a);
         assert!(
             m * m >= W_CYCLE_ROWS && mg.levels() >= W_CYCLE_LEVELS,
@@ -708,7 +812,10 @@ mod tests {
             for j in 0..i {
                 let (ub, vb) = (dot(&vs[i], &bs[j]), dot(&vs[j], &bs[i]));
                 let scale = dot(&vs[i], &bs[i]).sqrt() * dot(&vs[j], &bs[j]).sqrt();
-                assert!((ub - vb).abs() < 1e-10 * scale, "{ub} against {vb}");
+                assert!(
+                    (ub - vb).abs() < 1e-10 * scale,
+                    "{smoother:?}: {ub} against {vb}"
+                );
             }
         }
     }
@@ -718,6 +825,12 @@ mod tests {
     /// and the same bits on 1 and 2 threads.
     #[test]
     fn multigrid_cg_solves_poisson_with_flat_iterations() {
+        for smoother in [Smoother::GaussSeidel, Smoother::IncompleteCholesky] {
+            poisson_iterations_stay_flat(smoother);
+        }
+    }
+
+    fn poisson_iterations_stay_flat(smoother: Smoother) {
         let mut its = Vec::new();
         for m in [40usize, 80, 160, 320] {
             let n = m * m;
@@ -729,6 +842,7 @@ mod tests {
                 let pool = crate::par::pool(threads).unwrap();
                 pool.install(|| {
                     let mut cg = Cg::with_multigrid();
+                    cg.multigrid_smoother = smoother;
                     let mut x = vec![0.0; n];
                     let st = cg.solve(&a, &b, &mut x, 1e-10, 500);
                     (st, x)
@@ -742,16 +856,16 @@ mod tests {
             assert!(err < 1e-6, "max error {err}");
             its.push(st.iterations);
         }
-        eprintln!("multigrid CG iterations on 40^2 .. 320^2: {its:?}");
+        eprintln!("multigrid CG iterations on 40^2 .. 320^2, {smoother:?}: {its:?}");
         // measured 22 / 24 / 20 / 19 with the Gauss-Seidel sweeps (160^2 and
         // 320^2 rows take W-cycles, in 4 and 5 levels); 14 / 16 / 14 / 15 with
-        // the block IC(0) smoother before the nineteenth session, which with
-        // V-cycles only took 14 / 16 / 18 / 22, and without the over-correction
-        // 17 / 22 / 30 on the first three (on the MPS matrices the sweeps take
-        // about as many iterations as IC(0) did: docs/BENCH.md)
+        // the block IC(0) smoother, which with V-cycles only took 14 / 16 / 18 /
+        // 22, and without the over-correction 17 / 22 / 30 on the first three
+        // (on the 2D MPS matrices the sweeps take about as many iterations as
+        // IC(0): docs/BENCH.md, nineteenth session)
         assert!(
             its[2] <= its[0] + its[0] / 2 && its[3] <= its[0] + 3,
-            "iterations {its:?}"
+            "{smoother:?}: iterations {its:?}"
         );
     }
 }

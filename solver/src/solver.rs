@@ -12,6 +12,7 @@ use crate::inlet::Inlet;
 use crate::kernel::Kernel;
 use crate::limits::MAX_FIXED_STEP_COURANT;
 use crate::linalg::{MultiSystem, System};
+use crate::multigrid::Smoother;
 use crate::neighbors::{build_list, build_list_into, sort_by_cell, Grid, GroupCells, NeighborList};
 use crate::observe::{Clusters, Observables, Observer};
 use crate::par;
@@ -31,6 +32,16 @@ use crate::viscosity;
 /// 3e3 particles and wins from there on; at 1.3e3 (lflow) IC(0) is still cheaper.
 /// `usize::MAX` switches multigrid off.
 pub const PPE_MULTIGRID_MIN_ROWS: usize = 2048;
+
+/// The PPE multigrid's smoother in D dimensions: Gauss-Seidel sweeps in 2D,
+/// block IC(0) in 3D, where the sweeps were slower (`multigrid::Smoother`).
+pub fn ppe_multigrid_smoother(d: usize) -> Smoother {
+    if d >= 3 {
+        Smoother::IncompleteCholesky
+    } else {
+        Smoother::GaussSeidel
+    }
+}
 
 /// Wall-clock split of the last step's phases (s), for benchmarks.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -229,6 +240,7 @@ impl<const D: usize> Solver<D> {
             ppe_sys: {
                 let mut s = System::with_incomplete_cholesky();
                 s.cg.multigrid_min_rows = PPE_MULTIGRID_MIN_ROWS;
+                s.cg.multigrid_smoother = ppe_multigrid_smoother(D);
                 s
             },
             sleep: Sleep::default(),
