@@ -315,9 +315,10 @@ impl Aggregation {
 /// docs/BENCH.md): on the 2D dam break the sweeps take 11 % fewer
 /// instructions at 1e4 particles and 19 % fewer at 1e5 (PPE iterations per
 /// step 7.2 -> 9.0 and 8.0 -> 8.0); on the 3D dam break of `examples/bench3d 1
-/// 1e5` (about 100 neighbours per row, coarsening by about 27 per level) the
-/// PPE took 10-17 % longer with them in four concurrent pairs, so 3D keeps
-/// IC(0) and its bits.
+/// 1e5` (rows of up to 122 neighbours, the lattice points within re_l = 3.1
+/// l0, against 28 in 2D; coarsening by about 27 per level) the PPE took
+/// 10-17 % longer with them in four concurrent pairs, so 3D keeps IC(0) and
+/// its bits.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum Smoother {
     /// A forward block Gauss-Seidel sweep before the coarse correction, the
