@@ -2,17 +2,21 @@
 //! particle), after building a sized 2D dam break and a few steps, with the
 //! VmRSS growth over the same span for comparison.
 //!
-//! `cargo run --release --example memory -- 100000 5` (particles, steps).
+//! `cargo run --release --example memory -- 100000 5` (particles, steps), or
+//! a scene instead of the particle count (a built-in name or a TOML path,
+//! e.g. `examples/scenes/lflow-3d.toml 5`: the 3D buffers).
 use concrete_mps::cli::bench::{proc_status_bytes, sized_dam_break};
+use concrete_mps::{Scene, Simulation};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let n: usize = args
-        .first()
-        .map_or(20_000, |a| a.parse().expect("particles"));
+    let what = args.first().map_or("20000", |a| a.as_str());
     let steps: usize = args.get(1).map_or(5, |a| a.parse().expect("steps"));
     let rss0 = proc_status_bytes("VmRSS").unwrap_or(0);
-    let (_, mut sim) = sized_dam_break(n).expect("scene");
+    let mut sim = match what.parse::<usize>() {
+        Ok(n) => sized_dam_break(n).expect("scene").1,
+        Err(_) => Simulation::from_scene(&Scene::load(what).expect("scene")).expect("simulation"),
+    };
     for _ in 0..steps {
         sim.step().expect("step");
     }

@@ -19,11 +19,12 @@
 //! are diagonally dominant M-matrices, whose diagonal exceeds the sum of the
 //! dropped couplings in every row that couples within its block.
 //!
-//! Against the block IC(0) smoother it replaced, a sweep does half the work
-//! of an IC(0) apply (one triangle of A instead of both triangles of the
-//! factor) and its setup factors nothing: per row it finds where the in-block
-//! entries start, split at the diagonal and end, and takes the diagonal's
-//! reciprocal. Measured in the nineteenth session (docs/BENCH.md).
+//! Against the block IC(0) smoother (every level's until the nineteenth
+//! session, and still 3D's), a sweep does half the work of an IC(0) apply
+//! (one triangle of A instead of both triangles of the factor) and its setup
+//! factors nothing: per row it finds where the in-block entries start, split
+//! at the diagonal and end, and takes the diagonal's reciprocal. Measured in
+//! the nineteenth session (docs/BENCH.md).
 
 use crate::linalg::{for_each_block, set_up_blocks, Csr, LOCAL};
 use crate::mem::vec_bytes;

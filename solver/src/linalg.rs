@@ -578,8 +578,8 @@ pub struct Cg {
     /// Use the block IC(0) preconditioner (else Jacobi).
     pub incomplete_cholesky: bool,
     /// Block IC(0) factor of the matrix, the preconditioner where the
-    /// multigrid is not used (the multigrid smooths with its own block
-    /// Gauss-Seidel sweeps, `gauss_seidel`).
+    /// multigrid is not used (the multigrid keeps its own smoothers, of the
+    /// kind `multigrid_smoother`).
     ic: BlockIc,
     /// Systems with at least this many rows use the aggregation multigrid
     /// preconditioner instead (`usize::MAX`, the default: never).
@@ -933,8 +933,7 @@ impl Cg {
         let n = a.rows();
         self.use_mg = n >= self.multigrid_min_rows;
         if self.use_mg {
-            self.mg.smoother = self.multigrid_smoother;
-            self.mg.setup(a);
+            self.mg.setup(a, self.multigrid_smoother);
         } else if self.incomplete_cholesky {
             self.ic.refactor(a);
         } else {

@@ -53,7 +53,10 @@ const NONE: u32 = u32::MAX;
 /// [-1, 1]. Measured, PPE iterations per step of the dam break (the first 10
 /// steps from rest, one thread, `examples/profile_step dam-break:N 10`): at
 /// 1e4 particles 9.0 / 7.5 / 7.3 / 7.2 / 7.2 for 1.0 / 1.5 / 1.7 / 1.8 / 1.95,
-/// at 1e5 19.9 / 13.3 / 11.6 / 10.9 / 10.4; 1.8 keeps a margin below 2.
+/// at 1e5 19.9 / 13.3 / 11.6 / 10.9 / 10.4 (IC(0) smoothing, V-cycles); 1.8
+/// keeps a margin below 2. With the Gauss-Seidel sweeps (first 30 steps, a
+/// first version with the full residual) 9.3 / 9.0 / 9.0 / 9.0 at 1e4 for 1.5
+/// / 1.7 / 1.8 / 1.95: the factor stayed.
 const OVERCORRECTION: f64 = 1.8;
 
 /// Matrices with at least this many rows take the W-cycle: a level l with
@@ -308,7 +311,7 @@ impl Aggregation {
     }
 }
 
-/// The smoother of every level ([`Multigrid::smoother`]).
+/// The smoother of every level, chosen at [`Multigrid::setup`].
 ///
 /// Block Gauss-Seidel sweeps for the 2D PPE, block IC(0) for 3D, chosen by
 /// the solver from the dimension. Measured (nineteenth session,
@@ -330,7 +333,7 @@ pub enum Smoother {
     IncompleteCholesky,
 }
 
-/// One level's smoother, of the kind [`Multigrid::smoother`] chose.
+/// One level's smoother, of the kind [`Multigrid::setup`] was given.
 #[derive(Debug, Clone)]
 enum LevelSmoother {
     Gs(BlockGs),
@@ -408,8 +411,6 @@ pub struct Multigrid {
     coarse: Vec<Csr>,
     /// `aggs[l]` maps level l to level l + 1.
     aggs: Vec<Aggregation>,
-    /// The kind of smoother of every level (set before [`Multigrid::setup`]).
-    pub smoother: Smoother,
     /// `smoothers[l]` smooths level l: every level but the coarsest (and the
     /// coarsest when `coarsest_by_smoother`).
     smoothers: Vec<LevelSmoother>,
@@ -458,8 +459,9 @@ impl Multigrid {
         self.levels
     }
 
-    /// Build the hierarchy of `a` (symmetric, positive definite M-matrix).
-    pub fn setup(&mut self, a: &Csr) {
+    /// Build the hierarchy of `a` (symmetric, positive definite M-matrix),
+    /// every level smoothed by `kind`.
+    pub fn setup(&mut self, a: &Csr, kind: Smoother) {
         let rows = a.rows();
         let mut l = 0;
         loop {
@@ -477,7 +479,6 @@ impl Multigrid {
                     // serial and the smoother's setup parallel by blocks, and
                     // neither reads the other, so they run side by side on two
                     // threads and in turn on one. Each keeps its own bits.
-                    let kind = self.smoother;
                     if self.smoothers.len() <= l {
                         self.smoothers.push(LevelSmoother::new(kind));
                     } else if self.smoothers[l].kind() != kind {
@@ -663,7 +664,7 @@ mod tests {
         let n = 20_000;
         let a = Csr::assemble(n, |_, _| 2.0);
         let mut mg = Multigrid::default();
-        mg.setup(&a);
+        mg.setup(&a, Smoother::default());
         assert_eq!(mg.levels(), 1);
         assert!(mg.coarsest_by_smoother);
         assert_eq!(
@@ -782,11 +783,8 @@ mod tests {
     fn w_cycle_is_symmetric_and_positive_definite(smoother: Smoother) {
         let m = 200;
         let a = poisson(m);
-        let mut mg = Multigrid {
-            smoother,
-            ..Default::default()
-        };
-        mg.setup(&a);
+        let mut mg = Multigrid::default();
+        mg.setup(&a, smoother);
         assert!(
             m * m >= W_CYCLE_ROWS && mg.levels() >= W_CYCLE_LEVELS,
             "{} levels",
