@@ -191,7 +191,32 @@ impl NeighborList {
         scratch: &mut Vec<Vec<u64>>,
         out: &mut NeighborList,
     ) {
+        let none: &mut [()] = &mut [];
+        self.filter_within_visiting(pos, radius, scratch, out, 0.0, none, |_, _, _, _, _| {});
+    }
+
+    /// [`NeighborList::filter_within`], and in the same pass over the entries
+    /// a per-row sum over the close pairs: for each of the last
+    /// `visited.len()` rows (the fluid's, in the solver's order), in this
+    /// list's order, `visit(&mut visited[..], i, j, x_j - x_i, r2)` for every
+    /// entry j with `r2 < near^2 (1 + 1e-9)` (and every entry whose `r2` is
+    /// NaN), as a loop that skips the others by
+    /// [`clearly_beyond`](crate::kernel::clearly_beyond) would. The solver's
+    /// collision guard rides on the filter at the predicted positions this
+    /// way (issue 7: one walk of the full list instead of two).
+    #[allow(clippy::too_many_arguments)]
+    pub fn filter_within_visiting<const D: usize, T: Send>(
+        &self,
+        pos: &[SVector<f64, D>],
+        radius: f64,
+        scratch: &mut Vec<Vec<u64>>,
+        out: &mut NeighborList,
+        near: f64,
+        visited: &mut [T],
+        visit: impl Fn(&mut T, usize, usize, SVector<f64, D>, f64) + Sync,
+    ) {
         let rows = self.rows();
+        let first_visited = rows.saturating_sub(visited.len());
         let lim = radius * radius * (1.0 + 1e-9);
         let n_chunks = rows.div_ceil(par::CHUNK);
         if scratch.len() < n_chunks {
@@ -203,42 +228,81 @@ impl NeighborList {
         out.offsets.resize(rows + 1, 0);
         // pass 1, per chunk: bit k of the mask keeps the chunk's entry k, and
         // each row's count goes to offsets[r + 1]
-        let mark = |ch: usize, bits: &mut Vec<u64>, counts: &mut [u32]| {
+        let mark_row = |i: usize, bits: &mut [u64], row: usize| -> u32 {
+            let xi = pos[i];
+            let mut kept = 0;
+            for (m, &j) in self.of(i).iter().enumerate() {
+                // branch-free: the test is true for about a third, unpredictably
+                let keep = u64::from((pos[j as usize] - xi).norm_squared() < lim);
+                let b = row + m;
+                bits[b / 64] |= keep << (b % 64);
+                kept += keep as u32;
+            }
+            kept
+        };
+        let mark_and_visit_row = |i: usize, bits: &mut [u64], row: usize, acc: &mut T| -> u32 {
+            let xi = pos[i];
+            let mut kept = 0;
+            for (m, &j) in self.of(i).iter().enumerate() {
+                let d = pos[j as usize] - xi;
+                let r2 = d.norm_squared();
+                let keep = u64::from(r2 < lim);
+                let b = row + m;
+                bits[b / 64] |= keep << (b % 64);
+                kept += keep as u32;
+                if !crate::kernel::clearly_beyond(r2, near) {
+                    visit(acc, i, j as usize, d, r2);
+                }
+            }
+            kept
+        };
+        let mark = |ch: usize, bits: &mut Vec<u64>, counts: &mut [u32], acc: &mut [T]| {
             let lo = ch * par::CHUNK;
             let e0 = self.offsets[lo] as usize;
             let e1 = self.offsets[lo + counts.len()] as usize;
             bits.clear();
             bits.resize((e1 - e0).div_ceil(64), 0);
+            // `acc` holds the chunk's visited rows, from `acc_lo` on
+            let acc_lo = lo.max(first_visited);
             for (k, c) in counts.iter_mut().enumerate() {
-                let i = self.first + lo + k;
-                let xi = pos[i];
-                let row = self.offsets[lo + k] as usize - e0;
-                let mut kept = 0;
-                for (m, &j) in self.of(i).iter().enumerate() {
-                    // branch-free: the test is true for about a third, unpredictably
-                    let keep = u64::from((pos[j as usize] - xi).norm_squared() < lim);
-                    let b = row + m;
-                    bits[b / 64] |= keep << (b % 64);
-                    kept += keep as u32;
-                }
-                *c = kept;
+                let r = lo + k;
+                let i = self.first + r;
+                let row = self.offsets[r] as usize - e0;
+                *c = if r >= first_visited {
+                    mark_and_visit_row(i, bits, row, &mut acc[r - acc_lo])
+                } else {
+                    mark_row(i, bits, row)
+                };
             }
         };
+        // each chunk of rows gets its span of `visited` (empty before the
+        // visited rows start)
+        let mut acc_spans: Vec<&mut [T]> = Vec::with_capacity(n_chunks);
+        let mut rest = visited;
+        for ch in 0..n_chunks {
+            let lo = (ch * par::CHUNK).max(first_visited);
+            let hi = ((ch + 1) * par::CHUNK).min(rows).max(first_visited);
+            let (span, tail) = std::mem::take(&mut rest).split_at_mut(hi - lo);
+            acc_spans.push(span);
+            rest = tail;
+        }
         let counts = &mut out.offsets[1..];
         if rows < par::SERIAL_BELOW {
-            for (ch, (bits, c)) in scratch[..n_chunks]
+            for (ch, ((bits, c), acc)) in scratch[..n_chunks]
                 .iter_mut()
                 .zip(counts.chunks_mut(par::CHUNK))
+                .zip(acc_spans)
                 .enumerate()
             {
-                mark(ch, bits, c);
+                mark(ch, bits, c, acc);
             }
         } else {
             scratch[..n_chunks]
                 .par_iter_mut()
                 .zip(counts.par_chunks_mut(par::CHUNK))
+                .zip(acc_spans)
                 .enumerate()
-                .for_each(|(ch, (bits, c))| mark(ch, bits, c));
+                .for_each(|(ch, ((bits, c), acc))| mark(ch, bits, c, acc));
         }
         for r in 0..rows {
             out.offsets[r + 1] += out.offsets[r];
@@ -429,6 +493,58 @@ mod tests {
 
     /// `n` fluid particles at pseudo-random places in the unit square (seed
     /// `seed`), sorted by the cells of size `h`, and their neighbour list within `h`.
+    /// The visiting filter gives the plain filter's list, and visits, for the
+    /// last rows only, every entry closer than `near` (padded as
+    /// `clearly_beyond`) in the list's order: the sums it feeds are those of
+    /// a loop over the full list that skips the others.
+    #[test]
+    fn the_visiting_filter_visits_the_close_pairs_of_the_last_rows_in_order() {
+        let (p, list) = random_cloud(5000, 4242, 0.04);
+        let (mut plain, mut visiting) = (NeighborList::default(), NeighborList::default());
+        let (mut s1, mut s2) = (Vec::new(), Vec::new());
+        list.filter_within(&p.pos, 0.025, &mut s1, &mut plain);
+        // the last 3777 rows: not a multiple of the chunk, so a chunk holds
+        // both visited and unvisited rows
+        let visited_rows = 3777;
+        let near = 0.01;
+        let mut seen: Vec<Vec<u32>> = vec![Vec::new(); visited_rows];
+        let mut sums = vec![0.0f64; visited_rows];
+        let mut both: Vec<(Vec<u32>, f64)> = vec![(Vec::new(), 0.0); visited_rows];
+        list.filter_within_visiting(
+            &p.pos,
+            0.025,
+            &mut s2,
+            &mut visiting,
+            near,
+            &mut both,
+            |acc, i, j, d, r2| {
+                assert_eq!((p.pos[j] - p.pos[i]).norm_squared(), r2);
+                assert_eq!(d.norm_squared(), r2);
+                acc.0.push(j as u32);
+                acc.1 += r2.sqrt();
+            },
+        );
+        assert_eq!(visiting.offsets, plain.offsets);
+        assert_eq!(visiting.index, plain.index);
+        let first_visited = p.len() - visited_rows;
+        for i in first_visited..p.len() {
+            let r = i - first_visited;
+            for &j in list.of(i) {
+                let r2 = (p.pos[j as usize] - p.pos[i]).norm_squared();
+                if !crate::kernel::clearly_beyond(r2, near) {
+                    seen[r].push(j);
+                    sums[r] += r2.sqrt();
+                }
+            }
+            assert_eq!(both[r].0, seen[r], "row {i}");
+            assert_eq!(both[r].1.to_bits(), sums[r].to_bits(), "row {i}");
+        }
+        assert!(
+            seen.iter().map(Vec::len).sum::<usize>() > 1000,
+            "the test visits pairs"
+        );
+    }
+
     fn random_cloud(n: usize, seed: u64, h: f64) -> (Particles<2>, NeighborList) {
         let mut p = Particles::<2>::empty();
         let mut s = seed;

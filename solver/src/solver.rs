@@ -33,6 +33,87 @@ use crate::viscosity;
 /// `usize::MAX` switches multigrid off.
 pub const PPE_MULTIGRID_MIN_ROWS: usize = 2048;
 
+/// How far beyond re_n (in spacings) the list at the predicted positions
+/// reaches, so that it still holds every pair within re_n after the
+/// correction and the collision guard have moved the particles, and the
+/// shift can walk it ([`Solver::list_within`]). The re_n operators at x*
+/// skip the extra pairs by their zero weight (same bits). 0.1 l0 makes the
+/// list 10 % longer in 2D. Measured (docs/BENCH.md, twentieth session): the
+/// correction and the second guard moved no particle further than 0.014 l0
+/// in 5 s of `lflow` or 0.015 l0 in the first 200 steps of a 1e4-particle
+/// dam break; the built-in dam break's impact moves some up to 0.7 l0, and
+/// 4 % of its shifts to 2 s walk the full list instead.
+pub const PREDICTED_FILTER_SKIN: f64 = 0.1;
+
+/// The collision guard of MPS-Basic ([`Solver::collide`]) for one pair.
+struct CollisionGuard<'a, const D: usize> {
+    /// `collision_distance l0`.
+    distance: f64,
+    restitution: f64,
+    /// First non-dummy particle (dummies take no part).
+    first: usize,
+    fluid_start: usize,
+    /// u*, fluid-indexed (walls at rest).
+    vel: &'a [SVector<f64, D>],
+}
+
+impl<'a, const D: usize> CollisionGuard<'a, D> {
+    /// The scene's guard on particles `p` with fluid velocities `vel` (u*).
+    fn of(
+        spec: &crate::scene::SolverSpec,
+        l0: f64,
+        p: &Particles<D>,
+        vel: &'a [SVector<f64, D>],
+    ) -> Self {
+        CollisionGuard {
+            distance: spec.collision_distance * l0,
+            restitution: spec.restitution,
+            first: p.n_dummy,
+            fluid_start: p.fluid_start(),
+            vel,
+        }
+    }
+
+    /// Into `acc`: fluid particle i's velocity change from neighbour j at
+    /// `d = x_j - x_i`, `r2 = |d|^2`, when they are closer than the distance
+    /// and approach (walls: infinite mass).
+    #[inline]
+    fn add(&self, acc: &mut SVector<f64, D>, i: usize, j: usize, d: SVector<f64, D>, r2: f64) {
+        let fs = self.fluid_start;
+        if j < self.first {
+            return;
+        }
+        let r = r2.sqrt();
+        if r >= self.distance || r == 0.0 {
+            return;
+        }
+        let n = d / r;
+        let vj = if j >= fs {
+            self.vel[j - fs]
+        } else {
+            SVector::zeros()
+        };
+        let approach = (self.vel[i - fs] - vj).dot(&n);
+        if approach > 0.0 {
+            let share = if j >= fs { 0.5 } else { 1.0 };
+            *acc -= n * ((1.0 + self.restitution) * share * approach);
+        }
+    }
+}
+
+/// The largest Euclidean norm of `v`, infinite when one is NaN (so that a
+/// bound built from it fails, where `f64::max` would drop the NaN).
+fn largest_norm<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
+    par::max(v.len(), |f| {
+        let n = v[f].norm();
+        if n.is_nan() {
+            f64::INFINITY
+        } else {
+            n
+        }
+    })
+}
+
 /// The PPE multigrid's smoother in D dimensions: Gauss-Seidel sweeps in 2D,
 /// block IC(0) in 3D, where the sweeps were slower (`multigrid::Smoother`).
 pub fn ppe_multigrid_smoother(d: usize) -> Smoother {
@@ -118,10 +199,19 @@ pub struct Solver<const D: usize> {
     /// escape count.
     nbr_rebuild: std::sync::atomic::AtomicBool,
     /// The pairs of `nbr` within re_n, which the re_n operators (gradients,
-    /// strain rate, number density) walk: at the current positions until the
-    /// viscous prediction, then (rebuilt in the same buffers) at x*. Nothing
-    /// reads the first after the second is built, so one buffer serves both.
+    /// strain rate, number density) walk: at the current positions when the
+    /// viscous prediction needs them (a yield stress's strain rates, the
+    /// incremental split's gradient; [`Solver::filter_at_positions`]), then
+    /// (rebuilt in the same buffers) within re_n + [`PREDICTED_FILTER_SKIN`]
+    /// at x*. Nothing reads the first after the second is built, so one
+    /// buffer serves both.
     nbr_n: NeighborList,
+    /// How far any fluid particle has moved since `nbr_n` was filtered (an
+    /// upper bound: the sum of the largest displacement of each change);
+    /// None when `nbr_n` was filtered at positions no longer tracked (the
+    /// last step's). While it is small enough, the collision guard and the
+    /// shift walk `nbr_n` instead of `nbr` ([`Solver::list_within`]).
+    nbr_n_moved: Option<f64>,
     /// Per-chunk bit masks of `NeighborList::filter_within`.
     filter_scratch: Vec<Vec<u64>>,
     x_star: Vec<SVector<f64, D>>,
@@ -224,6 +314,7 @@ impl<const D: usize> Solver<D> {
             nbr_builds: 0,
             nbr_rebuild: std::sync::atomic::AtomicBool::new(true),
             nbr_n: NeighborList::default(),
+            nbr_n_moved: None,
             filter_scratch: Vec::new(),
             x_star: Vec::new(),
             u_star: Vec::new(),
@@ -517,12 +608,7 @@ impl<const D: usize> Solver<D> {
             && self.walls_sorted
             && 2.0 * self.nbr_drift + reach + 0.25 * l0 <= self.nbr_skin
         {
-            self.nbr.filter_within(
-                &self.p.pos,
-                self.kernel.re_n,
-                &mut self.filter_scratch,
-                &mut self.nbr_n,
-            );
+            self.nbr_n_moved = None;
             return;
         }
         if !self.walls_sorted {
@@ -542,12 +628,49 @@ impl<const D: usize> Solver<D> {
             cutoff,
             &mut self.nbr,
         );
+        self.nbr_n_moved = None;
+    }
+
+    /// `nbr_n` at the current positions, filtered unless it already is: only
+    /// the viscous prediction's re_n operators need it (a water step that
+    /// takes the explicit update skips this pass over the list; issue 7).
+    fn filter_at_positions(&mut self) {
+        if self.nbr_n_moved == Some(0.0) && self.nbr_n.cutoff == self.kernel.re_n {
+            return;
+        }
         self.nbr.filter_within(
             &self.p.pos,
             self.kernel.re_n,
             &mut self.filter_scratch,
             &mut self.nbr_n,
         );
+        self.nbr_n_moved = Some(0.0);
+    }
+
+    /// The list an operator that only sums pairs closer than `reach` (at the
+    /// positions the step has reached) walks: `nbr_n` when it holds every
+    /// such pair of `nbr`, else `nbr`. It does when `reach` plus twice the
+    /// displacement since its filter stays within its radius (by the
+    /// triangle inequality; with a slack far above the round-off of the
+    /// tracked displacements). Its rows keep `nbr`'s order, so the operator
+    /// sums the same terms in the same order: the same bits, over a third of
+    /// the entries in 2D (issue 7).
+    fn list_within(&self, reach: f64) -> &NeighborList {
+        match self.nbr_n_moved {
+            Some(moved) if reach + 2.0 * moved + 1e-6 * self.kernel.l0 <= self.nbr_n.cutoff => {
+                &self.nbr_n
+            }
+            _ => &self.nbr,
+        }
+    }
+
+    /// Add a displacement of every fluid particle of at most `d` to the
+    /// tracked motion since `nbr_n`'s filter (a non-finite `d` ends it).
+    fn nbr_n_moved_by(&mut self, d: f64) {
+        self.nbr_n_moved = match self.nbr_n_moved {
+            Some(m) if d.is_finite() => Some(m + d),
+            _ => None,
+        };
     }
 
     /// Cutoff of a fresh neighbour list: the larger effective radius plus a
@@ -649,6 +772,7 @@ impl<const D: usize> Solver<D> {
 
     /// Shear rates of the current velocities (smoothed when asked), stored per particle.
     fn measure_shear_rates(&mut self) {
+        self.filter_at_positions();
         let mut rates = std::mem::take(&mut self.gdot_smooth);
         measure_rates(
             &self.kernel,
@@ -677,6 +801,7 @@ impl<const D: usize> Solver<D> {
                 self.pressure_accel.resize(self.p.n_fluid(), self.gravity);
             }
             crate::scene::ViscousSplitting::Incremental => {
+                self.filter_at_positions();
                 pressure::gradient(
                     &self.kernel,
                     &self.p,
@@ -801,13 +926,7 @@ impl<const D: usize> Solver<D> {
             self.x_star[fs + f] += self.u_star[f] * dt;
         }
 
-        self.collide(dt);
-        self.nbr.filter_within(
-            &self.x_star,
-            self.kernel.re_n,
-            &mut self.filter_scratch,
-            &mut self.nbr_n,
-        );
+        self.collide_and_filter(dt);
 
         // 3. number density and PPE at x*
         pressure::number_density(
@@ -869,6 +988,7 @@ impl<const D: usize> Solver<D> {
             self.u_star[f] += du;
             self.x_star[fs + f] += du * dt;
         }
+        self.nbr_n_moved_by(largest_norm(&self.grad) * (dt * dt / rho));
 
         // 5. collision guard
         self.collide(dt);
@@ -889,6 +1009,10 @@ impl<const D: usize> Solver<D> {
                 time: self.time,
                 reason: "a particle position or velocity became non-finite".into(),
             });
+        }
+        if self.sleep.active {
+            // held particles go back to where they were: not tracked
+            self.nbr_n_moved = None;
         }
         self.sleep.hold(&self.p, &mut self.u_star, &mut self.x_star);
         let moved = par::max(nf, |f| (self.x_star[fs + f] - self.p.pos[fs + f]).norm());
@@ -933,12 +1057,17 @@ impl<const D: usize> Solver<D> {
             ..
         } = self;
         let mut blocked = 0;
+        let mut turned_back = 0.0f64;
         for (f, v) in u_star.iter_mut().enumerate() {
+            let was = x_star[fs + f];
             if solid.keep_out(&p.pos[fs + f], &mut x_star[fs + f], v, gate_open) {
                 blocked += 1;
+                let d = (x_star[fs + f] - was).norm();
+                turned_back = turned_back.max(if d.is_nan() { f64::INFINITY } else { d });
             }
         }
         self.blocked += blocked;
+        self.nbr_n_moved_by(turned_back);
     }
 
     /// Moves the corrected positions x* by the shifts of the `shifting`
@@ -956,7 +1085,7 @@ impl<const D: usize> Solver<D> {
         let mut shift = std::mem::take(&mut self.grad);
         shifting::displacements(
             &self.kernel,
-            &self.nbr,
+            self.list_within(self.kernel.re_n),
             &self.x_star,
             |f| {
                 if unyielded.get(f).copied().unwrap_or(false) {
@@ -974,6 +1103,7 @@ impl<const D: usize> Solver<D> {
         for (x, d) in self.x_star[fs..].iter_mut().zip(&shift) {
             *x += d;
         }
+        self.nbr_n_moved_by(largest_norm(&shift));
         self.grad = shift;
     }
 
@@ -981,57 +1111,84 @@ impl<const D: usize> Solver<D> {
     /// and approaching exchange an impulse with restitution e (walls: infinite mass).
     /// Applied to the predicted state (x*, u*) before the PPE, as in the
     /// textbook code, so a near-coincident pair never reaches the number density
-    /// (w = re/r - 1 is singular at r = 0), and again after the correction.
+    /// (w = re/r - 1 is singular at r = 0; there inside
+    /// [`Solver::collide_and_filter`]), and again after the correction (here,
+    /// over `nbr_n` when it holds the close pairs: [`Solver::list_within`]).
     fn collide(&mut self, dt: f64) {
         let fs = self.p.fluid_start();
         let nf = self.p.n_fluid();
-        let first = self.p.n_dummy;
-        let dc = self.spec.collision_distance * self.kernel.l0;
-        let e = self.spec.restitution;
-        let nbr = &self.nbr;
-        let (pos, vel) = (&self.x_star, &self.u_star);
         // `grad` is free here: not yet computed (predicted), or already applied
         let mut dv = std::mem::take(&mut self.grad);
+        let guard = CollisionGuard::of(&self.spec, self.kernel.l0, &self.p, &self.u_star);
+        let nbr = self.list_within(guard.distance);
+        let pos = &self.x_star;
         dv.resize(nf, SVector::zeros());
         par::fill(&mut dv, |f| {
             let i = fs + f;
             let mut acc = SVector::<f64, D>::zeros();
             for &j in nbr.of(i) {
                 let j = j as usize;
-                if j < first {
-                    continue;
-                }
                 let d = pos[j] - pos[i];
                 // most pairs of the list lie far beyond dc: skipped without
-                // a square root (the guard runs twice per step over the whole
-                // list); the others take the exact test, so no bit changes
+                // a square root; the others take the exact test, so no bit
+                // changes
                 let r2 = d.norm_squared();
-                if crate::kernel::clearly_beyond(r2, dc) {
-                    continue;
-                }
-                let r = r2.sqrt();
-                if r >= dc || r == 0.0 {
-                    continue;
-                }
-                let n = d / r;
-                let vj = if j >= fs {
-                    vel[j - fs]
-                } else {
-                    SVector::zeros()
-                };
-                let approach = (vel[f] - vj).dot(&n);
-                if approach > 0.0 {
-                    let share = if j >= fs { 0.5 } else { 1.0 };
-                    acc -= n * ((1.0 + e) * share * approach);
+                if !crate::kernel::clearly_beyond(r2, guard.distance) {
+                    guard.add(&mut acc, i, j, d, r2);
                 }
             }
             acc
         });
+        self.apply_collisions(dt, dv);
+    }
+
+    /// The first collision guard (on the predicted state) in one walk of the
+    /// full list with the filter of `nbr_n` at x*, within re_n +
+    /// [`PREDICTED_FILTER_SKIN`] (issue 7). The filter sees the positions
+    /// before the guard moves them; should the guard move a particle more
+    /// than half the skin, the filter is taken again after it.
+    fn collide_and_filter(&mut self, dt: f64) {
+        let nf = self.p.n_fluid();
+        let mut dv = std::mem::take(&mut self.grad);
+        let guard = CollisionGuard::of(&self.spec, self.kernel.l0, &self.p, &self.u_star);
+        dv.clear();
+        dv.resize(nf, SVector::zeros());
+        let radius = self.kernel.re_n + PREDICTED_FILTER_SKIN * self.kernel.l0;
+        self.nbr.filter_within_visiting(
+            &self.x_star,
+            radius,
+            &mut self.filter_scratch,
+            &mut self.nbr_n,
+            guard.distance,
+            &mut dv,
+            |acc, i, j, d, r2| guard.add(acc, i, j, d, r2),
+        );
+        self.nbr_n_moved = Some(0.0);
+        self.apply_collisions(dt, dv);
+        if !std::ptr::eq(self.list_within(self.kernel.re_n), &self.nbr_n) {
+            self.nbr.filter_within(
+                &self.x_star,
+                radius,
+                &mut self.filter_scratch,
+                &mut self.nbr_n,
+            );
+            self.nbr_n_moved = Some(0.0);
+        }
+    }
+
+    /// Add the collision guard's velocity changes `dv` (fluid-indexed) to
+    /// (x*, u*), and the displacement to `nbr_n`'s tracked motion.
+    fn apply_collisions(&mut self, dt: f64, dv: Vec<SVector<f64, D>>) {
+        let fs = self.p.fluid_start();
+        let nf = self.p.n_fluid();
         for f in 0..nf {
             if dv[f] != SVector::<f64, D>::zeros() {
                 self.u_star[f] += dv[f];
                 self.x_star[fs + f] += dv[f] * dt;
             }
+        }
+        if self.nbr_n_moved.is_some() {
+            self.nbr_n_moved_by(largest_norm(&dv) * dt);
         }
         self.grad = dv;
     }
@@ -1072,8 +1229,10 @@ impl<const D: usize> Solver<D> {
         if nf > 0 {
             let mut cl = std::mem::take(&mut self.clusters);
             cl.reset(nf);
-            let link2 = (1.5 * l0) * (1.5 * l0);
-            let (nbr, pos) = (&self.nbr, &self.p.pos);
+            let link = 1.5 * l0;
+            let link2 = link * link;
+            // the same links in the same order from `nbr_n` when it holds them
+            let (nbr, pos) = (self.list_within(link), &self.p.pos);
             // The links are found in parallel (the distance tests over the
             // whole list are most of the work: 1.6 % of a two-thread step at
             // 1e5 ran on one thread) and united in the serial loop's order, so
@@ -1443,6 +1602,88 @@ mod tests {
         );
         // the bound is small against the step's velocity change
         assert!(bound < 1e-3 * force * dt, "m = {m:e}");
+    }
+
+    /// The collision guard and the shift walk the short list `nbr_n` where it
+    /// holds their pairs, with the bits of a walk of the full list: the
+    /// first guard inside the filter at x*, the second guard and the shift
+    /// after further motion; beyond the skin they walk the full list.
+    #[test]
+    fn the_guard_and_the_shift_on_the_short_list_keep_the_bits_of_the_full_list() {
+        let mut s = stepped("dam-break", 0.0073, 20);
+        let (fs, nf, l0, dt) = (s.p.fluid_start(), s.p.n_fluid(), s.kernel.l0, s.dt);
+        s.x_star = s.p.pos.clone();
+        s.u_star = s.p.vel[fs..].to_vec();
+        // every fifth fluid particle closes in on its nearest fluid
+        // neighbour, to 0.3 l0, at 1 m/s: the guard has work to do
+        let mut pushed = 0;
+        for f in (0..nf).step_by(5) {
+            let i = fs + f;
+            let near = s
+                .nbr
+                .of(i)
+                .iter()
+                .map(|&j| j as usize)
+                .filter(|&j| j >= fs)
+                .min_by(|&a, &b| {
+                    let (da, db) = (
+                        (s.p.pos[a] - s.p.pos[i]).norm(),
+                        (s.p.pos[b] - s.p.pos[i]).norm(),
+                    );
+                    da.total_cmp(&db)
+                });
+            if let Some(j) = near {
+                let n = (s.p.pos[j] - s.p.pos[i]).normalize();
+                s.x_star[i] = s.p.pos[j] - n * (0.3 * l0);
+                s.u_star[f] = n;
+                pushed += 1;
+            }
+        }
+        assert!(pushed > 100);
+        let (x0, u0) = (s.x_star.clone(), s.u_star.clone());
+        // the first guard: the full list, then fused with the filter
+        s.nbr_n_moved = None;
+        s.collide(dt);
+        let (mut x_full, mut u_full) = (s.x_star.clone(), s.u_star.clone());
+        assert!(
+            crate::test_util::max_norm_diff(&u_full, &u0) > 0.1,
+            "the guard acted"
+        );
+        s.x_star = x0;
+        s.u_star = u0;
+        s.collide_and_filter(dt);
+        assert_eq!((&s.x_star, &s.u_star), (&x_full, &u_full));
+        let dc = s.spec.collision_distance * l0;
+        assert!(std::ptr::eq(s.list_within(dc), &s.nbr_n));
+        // further motion within the skin: the second guard and the shift
+        for (f, x) in s.x_star[fs..].iter_mut().enumerate() {
+            x[0] += 0.02 * l0 * ((f % 5) as f64 - 2.0) / 2.0;
+        }
+        s.nbr_n_moved_by(0.02 * l0);
+        let (x1, u1, moved) = (s.x_star.clone(), s.u_star.clone(), s.nbr_n_moved);
+        for short in [false, true] {
+            s.x_star = x1.clone();
+            s.u_star = u1.clone();
+            s.nbr_n_moved = if short { moved } else { None };
+            assert_eq!(std::ptr::eq(s.list_within(s.kernel.re_n), &s.nbr_n), short);
+            s.collide(dt);
+            s.shift(dt);
+            if short {
+                assert_eq!((&s.x_star, &s.u_star), (&x_full, &u_full));
+            } else {
+                assert!(
+                    crate::test_util::max_norm_diff(&s.x_star, &x1) > 0.0,
+                    "shifted"
+                );
+                x_full.clone_from(&s.x_star);
+                u_full.clone_from(&s.u_star);
+            }
+        }
+        // beyond the skin: the full list
+        s.nbr_n_moved = Some(0.5 * PREDICTED_FILTER_SKIN * l0);
+        assert!(std::ptr::eq(s.list_within(s.kernel.re_n), &s.nbr));
+        s.nbr_n_moved_by(f64::NAN);
+        assert_eq!(s.nbr_n_moved, None);
     }
 
     /// The built-in scene `name` at spacing `l0`, after `steps` steps.
