@@ -608,7 +608,7 @@ impl<const D: usize> Solver<D> {
             && self.walls_sorted
             && 2.0 * self.nbr_drift + reach + 0.25 * l0 <= self.nbr_skin
         {
-            self.nbr_n_moved = None;
+            // the same rows: `nbr_n` and its tracked motion stay valid
             return;
         }
         if !self.walls_sorted {
@@ -631,11 +631,17 @@ impl<const D: usize> Solver<D> {
         self.nbr_n_moved = None;
     }
 
-    /// `nbr_n` at the current positions, filtered unless it already is: only
-    /// the viscous prediction's re_n operators need it (a water step that
-    /// takes the explicit update skips this pass over the list; issue 7).
+    /// `nbr_n` holding every pair within re_n at the current positions,
+    /// filtered unless it already does: only the viscous prediction's re_n
+    /// operators need it (a water step that takes the explicit update skips
+    /// this pass over the list; issue 7). It does when the neighbour list was
+    /// kept and the last step moved no particle more than half of
+    /// [`PREDICTED_FILTER_SKIN`] since its filter at x* (most steps of a
+    /// creeping deposit, docs/BENCH.md twentieth session); the operators skip
+    /// the pairs beyond re_n by their zero weight (same bits).
     fn filter_at_positions(&mut self) {
-        if self.nbr_n_moved == Some(0.0) && self.nbr_n.cutoff == self.kernel.re_n {
+        let just_filtered = self.nbr_n_moved == Some(0.0) && self.nbr_n.cutoff == self.kernel.re_n;
+        if just_filtered || std::ptr::eq(self.list_within(self.kernel.re_n), &self.nbr_n) {
             return;
         }
         self.nbr.filter_within(
@@ -864,6 +870,17 @@ impl<const D: usize> Solver<D> {
     /// measured on the current state (opening a gate removes walls only, so
     /// neither changes before the step uses them).
     fn step_with(&mut self, limit: f64, vmax: f64, natural: f64) -> Result<(), SimError> {
+        let stepped = self.step_unchecked(limit, vmax, natural);
+        if stepped.is_err() {
+            // a refused step leaves the particles where they were, not where
+            // `nbr_n`'s tracked motion had reached
+            self.nbr_n_moved = None;
+        }
+        stepped
+    }
+
+    /// [`Solver::step_with`] without its clean-up of a refused step.
+    fn step_unchecked(&mut self, limit: f64, vmax: f64, natural: f64) -> Result<(), SimError> {
         let t0 = std::time::Instant::now();
         if let Some(fixed) = self.time_ctl.dt {
             self.check_fixed_step(fixed.min(limit), vmax)?;
@@ -1684,6 +1701,36 @@ mod tests {
         assert!(std::ptr::eq(s.list_within(s.kernel.re_n), &s.nbr));
         s.nbr_n_moved_by(f64::NAN);
         assert_eq!(s.nbr_n_moved, None);
+    }
+
+    /// A step that keeps the neighbour list and moves little measures the
+    /// strain rates of the next on the last step's `nbr_n` (no filter at the
+    /// current positions), with the bits of a fresh filter.
+    #[test]
+    fn strain_rates_on_the_last_steps_list_keep_the_bits_of_a_fresh_filter() {
+        let mut s = stepped("lflow", 1.0 / 60.0, 1);
+        let mut reused = 0;
+        for _ in 0..60 {
+            s.step(1.0).unwrap();
+            let dt = s.dt;
+            s.prepare_neighbors(dt, None);
+            if !std::ptr::eq(s.list_within(s.kernel.re_n), &s.nbr_n) {
+                continue;
+            }
+            assert!(s.nbr_n.cutoff > s.kernel.re_n, "the list of x*");
+            s.measure_shear_rates();
+            assert!(s.nbr_n.cutoff > s.kernel.re_n, "no filter taken");
+            let on_last = s.p.shear_rate.clone();
+            s.nbr_n_moved = None;
+            s.measure_shear_rates();
+            assert_eq!(s.nbr_n.cutoff, s.kernel.re_n, "a fresh filter");
+            let fresh = s.p.shear_rate.clone();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&on_last), bits(&fresh));
+            assert!(fresh.iter().any(|&r| r > 0.0));
+            reused += 1;
+        }
+        assert!(reused > 10, "{reused} of 60 steps kept a short list");
     }
 
     /// The built-in scene `name` at spacing `l0`, after `steps` steps.

@@ -190,6 +190,10 @@ pub fn smooth<const D: usize>(
                 continue;
             }
             let w = weight_sq((p.pos[j] - p.pos[i]).norm_squared(), k.re_n);
+            if w == 0.0 {
+                // beyond re_n: adds nothing (a list may hold such pairs)
+                continue;
+            }
             num += raw[j - fs] * w;
             den += w;
         }
