@@ -54,10 +54,9 @@ where
     }
     grow_by_eighth(&mut out.col, out.entries.len());
     grow_by_eighth(&mut out.val, out.entries.len());
-    for &(c, v) in &out.entries {
-        out.col.push(c);
-        out.val.push(v);
-    }
+    // two exact-size extends: one reservation check each, not one per entry
+    out.col.extend(out.entries.iter().map(|e| e.0));
+    out.val.extend(out.entries.iter().map(|e| e.1));
     out.ptr.push(out.col.len() as u32);
 }
 
