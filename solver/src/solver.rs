@@ -1171,6 +1171,9 @@ impl<const D: usize> Solver<D> {
         dv.clear();
         dv.resize(nf, SVector::zeros());
         let radius = self.kernel.re_n + PREDICTED_FILTER_SKIN * self.kernel.l0;
+        // the fluid's rows are the list's last `nf` (it covers every particle
+        // here: an inlet's new ones force a build)
+        debug_assert_eq!(self.nbr.rows() + self.nbr.first, self.p.len());
         self.nbr.filter_within_visiting(
             &self.x_star,
             radius,
