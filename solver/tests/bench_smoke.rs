@@ -12,6 +12,7 @@ fn quick_bench_report_has_keys_and_positive_numbers() {
         threads: vec![1, 2],
         warmup: 2,
         steps: 3,
+        rounds: 3,
         realtime: vec![("channel-pour".into(), 0.02)],
         progress: false,
         paired_rounds: 2,
@@ -35,6 +36,17 @@ fn quick_bench_report_has_keys_and_positive_numbers() {
                 .unwrap_or_else(|| panic!("{k} missing in {v}"));
             assert!(x > 0.0, "{k} = {x}");
         }
+        // three interleaved rounds; the case reports its median one
+        let rounds: Vec<f64> = v["round_time_per_step_s"]
+            .as_array()
+            .expect("rounds")
+            .iter()
+            .map(|x| x.as_f64().expect("a round's time"))
+            .collect();
+        assert_eq!((rounds.len(), v["rounds"].as_u64()), (3, Some(3)));
+        let mut sorted = rounds.clone();
+        sorted.sort_by(f64::total_cmp);
+        assert_eq!(v["time_per_step_s"].as_f64(), Some(sorted[1]), "{rounds:?}");
         let share: f64 = ["neighbors", "viscosity", "ppe_assembly_and_solve", "rest"]
             .iter()
             .map(|k| v["phase_share"][k].as_f64().expect("phase share"))
@@ -100,6 +112,7 @@ fn paired_copies_on_one_and_two_threads_stay_on_one_trajectory() {
         threads: vec![1, 2],
         warmup: 2,
         steps: 0,
+        rounds: 1,
         realtime: Vec::new(),
         progress: false,
         paired_rounds: 2,

@@ -10,8 +10,15 @@
 //! Memory: the resident set (VmRSS of /proc/self/status) is read just before a
 //! simulation is built and again after its warm-up steps (so the matrices and
 //! neighbour lists are allocated); the difference divided by the particle count is
-//! the figure. Sizes run from the largest down, so the largest case is measured on
-//! a heap that has not yet been grown by another case.
+//! the figure. Sizes are built from the largest down, so the largest case is
+//! measured on a heap that has not yet been grown by another case.
+//!
+//! Timing: every case is built and warmed up first; then `--rounds` rounds
+//! each time `--steps` steps of every case in turn, and a case reports its
+//! median round. This host's speed drifts by 20-30 % within minutes; timed
+//! once each in size order, the sizes timed last took the drift, and the same
+//! binary read the time-per-step exponent anywhere from 1.08 to 1.21 within
+//! half an hour (docs/BENCH.md, twentieth session).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -57,6 +64,11 @@ pub struct BenchArgs {
     /// No progress bar and no tables on stdout
     #[arg(long)]
     pub quiet: bool,
+    /// Rounds of the scaling cases: each round times `--steps` steps of every
+    /// case in turn, and each case reports its median round (this host's speed
+    /// drifts by 20-30 % within minutes)
+    #[arg(long, default_value_t = 3)]
+    pub rounds: usize,
     /// Rounds of the paired speed-up measurement at the largest size (0: off):
     /// two copies of the case, one per thread count, stepped in lockstep
     #[arg(long, default_value_t = 6)]
@@ -76,6 +88,9 @@ pub struct BenchConfig {
     pub threads: Vec<usize>,
     pub warmup: usize,
     pub steps: usize,
+    /// Rounds of the scaling cases (at least 1 is run; each case reports its
+    /// median round).
+    pub rounds: usize,
     /// (scene, simulated seconds) for the real-time factor
     pub realtime: Vec<(String, f64)>,
     pub progress: bool,
@@ -108,6 +123,7 @@ impl BenchConfig {
             threads: a.threads.clone(),
             warmup: a.warmup,
             steps: if a.quick { a.steps.min(10) } else { a.steps },
+            rounds: if a.quick { a.rounds.min(1) } else { a.rounds },
             realtime,
             progress: !a.quiet,
             paired_rounds: if a.quick {
@@ -201,77 +217,176 @@ fn bar(progress: bool, len: u64) -> ProgressBar {
     b
 }
 
-/// One scaling case: build, warm up, time `steps` steps.
-fn scaling_case(target: usize, threads: usize, c: &BenchConfig, pb: &ProgressBar) -> Value {
-    let run = || -> Result<Value, String> {
-        let load_before = loadavg();
-        let rss0 = proc_status_bytes("VmRSS");
-        let t_build = Instant::now();
-        let (scene, mut sim) = sized_dam_break(target)?;
-        let build_s = t_build.elapsed().as_secs_f64();
+/// One scaling case (a sized dam break on its own thread pool), built and
+/// warmed up, then timed in rounds ([`ScalingCase::time_round`]) that
+/// [`bench_report`] interleaves with the other cases'.
+struct ScalingCase {
+    target: usize,
+    threads: usize,
+    pool: rayon::ThreadPool,
+    scene: Scene,
+    sim: Simulation,
+    fluid: usize,
+    wall: usize,
+    build_s: f64,
+    /// VmRSS growth over building and warming up / particles.
+    mem: Value,
+    /// The state after the warm-up: every round starts from it, so the
+    /// rounds time the same steps (a dam break's steps grow dearer as it
+    /// speeds up).
+    start: crate::Snapshot,
+    rounds: Vec<Round>,
+}
+
+/// One round of `steps` timed steps of a case.
+struct Round {
+    wall_s: f64,
+    cpu_s: Option<f64>,
+    /// neighbours, viscosity, PPE assembly and solve, rest (s)
+    phases: [f64; 4],
+    ppe: usize,
+    visc: usize,
+    particle_steps: f64,
+    simulated_s: f64,
+    loadavg_before: [f64; 3],
+    loadavg_after: [f64; 3],
+}
+
+impl ScalingCase {
+    /// Build the case and take its warm-up steps.
+    fn start(
+        target: usize,
+        threads: usize,
+        c: &BenchConfig,
+        pb: &ProgressBar,
+    ) -> Result<Self, String> {
+        let pool = crate::par::pool(threads)?;
+        // built on the pool's thread, as it is stepped: one malloc arena
+        // holds the case, so the memory figure is the case's alone
+        let (scene, sim, build_s, mem) = pool.install(|| -> Result<_, String> {
+            let rss0 = proc_status_bytes("VmRSS");
+            let t_build = Instant::now();
+            let (scene, mut sim) = sized_dam_break(target)?;
+            let build_s = t_build.elapsed().as_secs_f64();
+            let n = total_particles(&sim);
+            pb.set_message(format!("dam break N = {n}, {threads} thread(s): warm-up"));
+            for _ in 0..c.warmup {
+                sim.step().map_err(|e| e.to_string())?;
+            }
+            let mem = match (rss0, proc_status_bytes("VmRSS")) {
+                (Some(a), Some(b)) => json!(b.saturating_sub(a) as f64 / n as f64),
+                _ => Value::Null,
+            };
+            Ok((scene, sim, build_s, mem))
+        })?;
+        let start = sim.snapshot();
         let fluid = sim.observables().particle_count;
         let wall = sim.wall_particle_count();
-        let n = fluid + wall;
-        pb.set_message(format!("dam break N = {n}, {threads} thread(s): warm-up"));
-        for _ in 0..c.warmup {
-            sim.step().map_err(|e| e.to_string())?;
-        }
-        let rss1 = proc_status_bytes("VmRSS");
-        pb.set_message(format!("dam break N = {n}, {threads} thread(s)"));
+        Ok(ScalingCase {
+            target,
+            threads,
+            pool,
+            scene,
+            sim,
+            fluid,
+            wall,
+            build_s,
+            mem,
+            start,
+            rounds: Vec::new(),
+        })
+    }
+
+    /// Time `steps` steps from the state after the warm-up as one more round.
+    fn time_round(&mut self, steps: usize, pb: &ProgressBar) -> Result<(), String> {
+        let n = self.fluid + self.wall;
+        pb.set_message(format!(
+            "dam break N = {n}, {} thread(s), round {}",
+            self.threads,
+            self.rounds.len() + 1
+        ));
+        let sim = &mut self.sim;
+        let start = &self.start;
+        self.pool
+            .install(|| sim.restore(start))
+            .map_err(|e| e.to_string())?;
+        let loadavg_before = loadavg();
         let t_sim0 = sim.time();
-        let mut ph = [0.0f64; 4];
-        let mut ppe = 0usize;
-        let mut visc = 0usize;
-        let mut particle_steps = 0.0f64;
+        let (mut phases, mut ppe, mut visc, mut particle_steps) = ([0.0f64; 4], 0, 0, 0.0);
         let cpu0 = process_cpu_s();
         let t0 = Instant::now();
-        for _ in 0..c.steps {
-            let n_now = total_particles(&sim) as f64;
-            sim.step().map_err(|e| e.to_string())?;
-            particle_steps += n_now;
-            let p = sim.phase_times();
-            ph[0] += p.neighbors;
-            ph[1] += p.viscosity;
-            ph[2] += p.ppe_assembly_and_solve;
-            ph[3] += p.rest;
-            let o = sim.observables();
-            ppe += o.ppe_iterations;
-            visc += o.viscosity_iterations;
-            pb.inc(1);
-        }
+        self.pool.install(|| -> Result<(), String> {
+            for _ in 0..steps {
+                let n_now = total_particles(sim) as f64;
+                sim.step().map_err(|e| e.to_string())?;
+                particle_steps += n_now;
+                let p = sim.phase_times();
+                phases[0] += p.neighbors;
+                phases[1] += p.viscosity;
+                phases[2] += p.ppe_assembly_and_solve;
+                phases[3] += p.rest;
+                let o = sim.observables();
+                ppe += o.ppe_iterations;
+                visc += o.viscosity_iterations;
+                pb.inc(1);
+            }
+            Ok(())
+        })?;
         let wall_s = t0.elapsed().as_secs_f64();
         let cpu_s = match (cpu0, process_cpu_s()) {
             (Some(a), Some(b)) => Some(b - a),
             _ => None,
         };
-        let load_after = loadavg();
+        self.rounds.push(Round {
+            wall_s,
+            cpu_s,
+            phases,
+            ppe,
+            visc,
+            particle_steps,
+            simulated_s: sim.time() - t_sim0,
+            loadavg_before,
+            loadavg_after: loadavg(),
+        });
+        Ok(())
+    }
+
+    /// The case's figures: those of its median round (by wall time; the
+    /// upper middle one for an even count), with every round's time per step.
+    fn report(&self, c: &BenchConfig) -> Value {
         let steps = c.steps.max(1) as f64;
+        let mut order: Vec<usize> = (0..self.rounds.len()).collect();
+        order.sort_by(|&a, &b| self.rounds[a].wall_s.total_cmp(&self.rounds[b].wall_s));
+        let Some(r) = order.get(order.len() / 2).map(|&k| &self.rounds[k]) else {
+            return json!({"target_particles": self.target, "threads": self.threads, "error": "no round timed"});
+        };
+        let n = self.fluid + self.wall;
+        let ph = r.phases;
         let phase_sum: f64 = ph.iter().sum();
         let share = |x: f64| if phase_sum > 0.0 { x / phase_sum } else { 0.0 };
-        let mem = match (rss0, rss1) {
-            (Some(a), Some(b)) => json!(b.saturating_sub(a) as f64 / n as f64),
-            _ => Value::Null,
-        };
-        Ok(json!({
-            "target_particles": target,
-            "spacing_m": scene.particle_spacing,
-            "fluid_particles": fluid,
-            "wall_particles": wall,
+        let per_round: Vec<f64> = self.rounds.iter().map(|r| r.wall_s / steps).collect();
+        json!({
+            "target_particles": self.target,
+            "spacing_m": self.scene.particle_spacing,
+            "fluid_particles": self.fluid,
+            "wall_particles": self.wall,
             "particles": n,
-            "threads": threads,
+            "threads": self.threads,
             "warmup_steps": c.warmup,
             "steps": c.steps,
-            "build_s": build_s,
-            "wall_s": wall_s,
-            "time_per_step_s": wall_s / steps,
-            "cpu_s": cpu_s,
-            "cpu_per_step_s": cpu_s.map(|x| x / steps),
-            "particle_steps_per_s": particle_steps / wall_s,
-            "particle_steps_per_s_per_thread": particle_steps / wall_s / threads as f64,
-            "simulated_s": sim.time() - t_sim0,
-            "dt_s": sim.observables().dt_s,
-            "ppe_iterations_per_step": ppe as f64 / steps,
-            "viscosity_iterations_per_step": visc as f64 / steps,
+            "rounds": self.rounds.len(),
+            "round_time_per_step_s": per_round,
+            "build_s": self.build_s,
+            "wall_s": r.wall_s,
+            "time_per_step_s": r.wall_s / steps,
+            "cpu_s": r.cpu_s,
+            "cpu_per_step_s": r.cpu_s.map(|x| x / steps),
+            "particle_steps_per_s": r.particle_steps / r.wall_s,
+            "particle_steps_per_s_per_thread": r.particle_steps / r.wall_s / self.threads as f64,
+            "simulated_s": r.simulated_s,
+            "dt_s": self.sim.observables().dt_s,
+            "ppe_iterations_per_step": r.ppe as f64 / steps,
+            "viscosity_iterations_per_step": r.visc as f64 / steps,
             "phase_s": {
                 "neighbors": ph[0],
                 "viscosity": ph[1],
@@ -284,17 +399,47 @@ fn scaling_case(target: usize, threads: usize, c: &BenchConfig, pb: &ProgressBar
                 "ppe_assembly_and_solve": share(ph[2]),
                 "rest": share(ph[3]),
             },
-            "phase_sum_over_wall": phase_sum / wall_s,
-            "rss_growth_bytes_per_particle": mem,
+            "phase_sum_over_wall": phase_sum / r.wall_s,
+            "rss_growth_bytes_per_particle": self.mem,
             "vm_hwm_bytes": proc_status_bytes("VmHWM"),
-            "loadavg_before": load_before,
-            "loadavg_after": load_after,
-        }))
-    };
-    match crate::par::pool(threads).and_then(|p| p.install(run)) {
-        Ok(v) => v,
-        Err(e) => json!({"target_particles": target, "threads": threads, "error": e}),
+            "loadavg_before": r.loadavg_before,
+            "loadavg_after": r.loadavg_after,
+        })
     }
+}
+
+/// Every scaling case: built largest first (so the largest is measured on a
+/// heap no other case grew), then `c.rounds` rounds in which each case in
+/// turn times `c.steps` steps, so a drift of the host over the run falls on
+/// every size alike instead of on the sizes timed last; each case reports
+/// its median round.
+fn scaling_cases(sizes: &[usize], c: &BenchConfig, pb: &ProgressBar) -> Vec<Value> {
+    let mut live: Vec<Result<ScalingCase, Value>> = Vec::new();
+    for &s in sizes {
+        for &t in &c.threads {
+            live.push(
+                ScalingCase::start(s, t, c, pb)
+                    .map_err(|e| json!({"target_particles": s, "threads": t, "error": e})),
+            );
+        }
+    }
+    for _ in 0..c.rounds.max(1) {
+        for case in &mut live {
+            if let Ok(k) = case {
+                if let Err(e) = k.time_round(c.steps, pb) {
+                    *case = Err(
+                        json!({"target_particles": k.target, "threads": k.threads, "error": e}),
+                    );
+                }
+            }
+        }
+    }
+    live.into_iter()
+        .map(|case| match case {
+            Ok(k) => k.report(c),
+            Err(v) => v,
+        })
+        .collect()
 }
 
 /// Block of `steps` steps of `sim` on `pool`: (wall s, process CPU s).
@@ -487,17 +632,12 @@ pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
     sizes.sort_unstable_by(|a, b| b.cmp(a));
     let tmax = *c.threads.iter().max().unwrap_or(&1);
     let paired = c.paired_rounds > 0 && c.paired_steps > 0 && tmax > 1 && c.threads.contains(&1);
-    let work = (sizes.len() * c.threads.len() * c.steps
+    let work = (sizes.len() * c.threads.len() * c.steps * c.rounds.max(1)
         + c.realtime.len() * c.threads.len()
         + if paired { c.paired_rounds } else { 0 }) as u64;
     let pb = bar(c.progress, work);
 
-    let mut cases = Vec::new();
-    for &s in &sizes {
-        for &t in &c.threads {
-            cases.push(scaling_case(s, t, c, &pb));
-        }
-    }
+    let mut cases = scaling_cases(&sizes, c, &pb);
     cases.sort_by_key(|v| {
         (
             v.get("particles").and_then(Value::as_u64).unwrap_or(0),
@@ -602,6 +742,8 @@ pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
         "scene": "dam-break (Martin & Moyce water column) with particle_spacing scaled",
         "warmup_steps": c.warmup,
         "steps": c.steps,
+        "rounds": c.rounds.max(1),
+        "rounds_note": "each round times `steps` steps of every scaling case in turn (largest first); each case reports its median round by wall time, and round_time_per_step_s lists every round",
         "scaling": cases,
         "particle_steps_per_s": psps,
         "time_per_step_exponent": exponent,
@@ -633,10 +775,11 @@ pub fn markdown(r: &Value) -> String {
     let mut s = String::new();
     s.push_str("### Scaling: 2D dam break, spacing scaled\n\n");
     s.push_str(&format!(
-        "Machine: {}, {} cores available. {} warm-up steps (untimed), then {} timed steps per case. Particles = fluid + wall + dummy.\n\n",
+        "Machine: {}, {} cores available. {} warm-up steps (untimed), then {} rounds of {} timed steps per case, the cases taking turns in each round; each row is the case's median round. Particles = fluid + wall + dummy.\n\n",
         r["cpu_model"].as_str().unwrap_or("unknown CPU"),
         r["cpus"],
         r["warmup_steps"],
+        r["rounds"],
         r["steps"]
     ));
     s.push_str("| particles (fluid + wall) | threads | time/step (ms) | CPU/step (ms) | particle-steps/s | per thread | PPE it./step | visc. it./step | neighbours | viscosity | PPE asm+solve | rest | load 1 min |\n");
