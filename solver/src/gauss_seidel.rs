@@ -27,7 +27,7 @@
 //! the nineteenth session (docs/BENCH.md).
 
 use crate::linalg::{for_each_block, set_up_blocks, Csr, LOCAL};
-use crate::mem::vec_bytes;
+use crate::mem::{vec_bytes, vec_bytes_with};
 use crate::par;
 
 /// One block's sweeps: per local row the offsets, in the chunk's column and
@@ -104,17 +104,9 @@ pub struct BlockGs {
 impl BlockGs {
     /// Heap bytes of the buffers (capacities).
     pub fn heap_bytes(&self) -> usize {
-        vec_bytes(&self.blocks)
-            + self
-                .blocks
-                .iter()
-                .map(|b| {
-                    vec_bytes(&b.lower)
-                        + vec_bytes(&b.mid)
-                        + vec_bytes(&b.upper)
-                        + vec_bytes(&b.inv_diag)
-                })
-                .sum::<usize>()
+        vec_bytes_with(&self.blocks, |b| {
+            vec_bytes(&b.lower) + vec_bytes(&b.mid) + vec_bytes(&b.upper) + vec_bytes(&b.inv_diag)
+        })
     }
 
     /// Set up the sweeps of `a` in this smoother's buffers.
@@ -123,13 +115,27 @@ impl BlockGs {
         set_up_blocks(&mut self.blocks, self.n, |blk, lo, hi| blk.setup(a, lo, hi));
     }
 
-    /// z = M^-1 r, the forward sweep from zero (pre-smoothing).
-    pub fn forward(&self, a: &Csr, r: &[f64], z: &mut [f64]) {
+    /// `sweep(block, cols, vals, r_b, z_b)` on every block of `a` in
+    /// parallel, with the block's rows of `r` and `z`.
+    fn sweep_blocks(
+        &self,
+        a: &Csr,
+        r: &[f64],
+        z: &mut [f64],
+        sweep: impl Fn(&GsBlock, &[u32], &[f64], &[f64], &mut [f64]) + Sync,
+    ) {
         debug_assert_eq!(a.rows(), self.n);
         let blocks = &self.blocks;
         for_each_block(self.n, z, |b, lo, zb| {
             let (cols, vals, _) = a.chunk_full(b);
-            blocks[b].forward(cols, vals, &r[lo..lo + zb.len()], zb);
+            sweep(&blocks[b], cols, vals, &r[lo..lo + zb.len()], zb);
+        });
+    }
+
+    /// z = M^-1 r, the forward sweep from zero (pre-smoothing).
+    pub fn forward(&self, a: &Csr, r: &[f64], z: &mut [f64]) {
+        self.sweep_blocks(a, r, z, |blk, cols, vals, rb, zb| {
+            blk.forward(cols, vals, rb, zb)
         });
     }
 
@@ -160,12 +166,9 @@ impl BlockGs {
     /// z = M^-T r, the backward sweep from zero (post-smoothing; the adjoint of
     /// [`BlockGs::forward`]).
     pub fn backward(&self, a: &Csr, r: &[f64], z: &mut [f64]) {
-        debug_assert_eq!(a.rows(), self.n);
-        let blocks = &self.blocks;
-        for_each_block(self.n, z, |b, lo, zb| {
-            let (cols, vals, _) = a.chunk_full(b);
-            zb.copy_from_slice(&r[lo..lo + zb.len()]);
-            blocks[b].backward(cols, vals, zb, false);
+        self.sweep_blocks(a, r, z, |blk, cols, vals, rb, zb| {
+            zb.copy_from_slice(rb);
+            blk.backward(cols, vals, zb, false);
         });
     }
 
@@ -173,12 +176,9 @@ impl BlockGs {
     /// approximate inverse: the coarsest level's solve where no dense factor
     /// is built).
     pub fn symmetric(&self, a: &Csr, r: &[f64], z: &mut [f64]) {
-        debug_assert_eq!(a.rows(), self.n);
-        let blocks = &self.blocks;
-        for_each_block(self.n, z, |b, lo, zb| {
-            let (cols, vals, _) = a.chunk_full(b);
-            blocks[b].forward(cols, vals, &r[lo..lo + zb.len()], zb);
-            blocks[b].backward(cols, vals, zb, true);
+        self.sweep_blocks(a, r, z, |blk, cols, vals, rb, zb| {
+            blk.forward(cols, vals, rb, zb);
+            blk.backward(cols, vals, zb, true);
         });
     }
 }

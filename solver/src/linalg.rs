@@ -12,7 +12,7 @@
 
 use rayon::prelude::*;
 
-use crate::mem::vec_bytes;
+use crate::mem::{vec_bytes, vec_bytes_with};
 use crate::multigrid::{Multigrid, Smoother};
 use crate::par;
 
@@ -104,17 +104,9 @@ impl Csr {
     /// Heap bytes of the matrix's buffers (capacities).
     pub fn heap_bytes(&self) -> usize {
         vec_bytes(&self.diag)
-            + vec_bytes(&self.parts)
-            + self
-                .parts
-                .iter()
-                .map(|p| {
-                    vec_bytes(&p.ptr)
-                        + vec_bytes(&p.col)
-                        + vec_bytes(&p.val)
-                        + vec_bytes(&p.entries)
-                })
-                .sum::<usize>()
+            + vec_bytes_with(&self.parts, |p| {
+                vec_bytes(&p.ptr) + vec_bytes(&p.col) + vec_bytes(&p.val) + vec_bytes(&p.entries)
+            })
     }
 
     /// Number of stored off-diagonal entries.
@@ -509,18 +501,13 @@ pub struct BlockIc {
 impl BlockIc {
     /// Heap bytes of the factor's buffers (capacities).
     pub fn heap_bytes(&self) -> usize {
-        vec_bytes(&self.blocks)
-            + self
-                .blocks
-                .iter()
-                .map(|b| {
-                    vec_bytes(&b.ptr)
-                        + vec_bytes(&b.start)
-                        + vec_bytes(&b.val)
-                        + vec_bytes(&b.inv_diag)
-                        + vec_bytes(&b.work)
-                })
-                .sum::<usize>()
+        vec_bytes_with(&self.blocks, |b| {
+            vec_bytes(&b.ptr)
+                + vec_bytes(&b.start)
+                + vec_bytes(&b.val)
+                + vec_bytes(&b.inv_diag)
+                + vec_bytes(&b.work)
+        })
     }
 
     pub fn factor(a: &Csr) -> BlockIc {

@@ -6,3 +6,8 @@
 pub fn vec_bytes<T>(v: &Vec<T>) -> usize {
     v.capacity() * std::mem::size_of::<T>()
 }
+
+/// Heap bytes of a `Vec` and of what each of its elements holds (`each`).
+pub fn vec_bytes_with<T>(v: &Vec<T>, each: impl Fn(&T) -> usize) -> usize {
+    vec_bytes(v) + v.iter().map(each).sum::<usize>()
+}

@@ -417,7 +417,8 @@ pub struct Multigrid {
     direct: DenseCholesky,
     /// The coarsest level is too large for the dense factor (coarsening stalled,
     /// e.g. on the decoupled wall rows of a pour scene that holds no fluid yet):
-    /// it is solved approximately by its symmetric Gauss-Seidel sweep instead.
+    /// it is solved approximately by its smoother instead (the symmetric
+    /// Gauss-Seidel sweep, or the IC(0) factor in 3D).
     coarsest_by_smoother: bool,
     bufs: Vec<LevelBuf>,
     levels: usize,

@@ -38,7 +38,8 @@ pub const PPE_MULTIGRID_MIN_ROWS: usize = 2048;
 /// correction and the collision guard have moved the particles, and the
 /// shift can walk it ([`Solver::list_within`]). The re_n operators at x*
 /// skip the extra pairs by their zero weight (same bits). 0.1 l0 makes the
-/// list 10 % longer in 2D. Measured (docs/BENCH.md, twentieth session): the
+/// list about 10 % longer in 2D (the area ratio (2.2 / 2.1)^2; not counted).
+/// Measured (docs/BENCH.md, twentieth session): the
 /// correction and the second guard moved no particle further than 0.014 l0
 /// in 5 s of `lflow` or 0.015 l0 in the first 200 steps of a 1e4-particle
 /// dam break; the built-in dam break's impact moves some up to 0.7 l0, and
@@ -103,15 +104,18 @@ impl<'a, const D: usize> CollisionGuard<'a, D> {
 
 /// The largest Euclidean norm of `v`, infinite when one is NaN (so that a
 /// bound built from it fails, where `f64::max` would drop the NaN).
+/// The maximum is taken over the squared norms, with one square root in all
+/// (the square root is monotone: the same maximum up to its rounding).
 fn largest_norm<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
     par::max(v.len(), |f| {
-        let n = v[f].norm();
-        if n.is_nan() {
+        let n2 = v[f].norm_squared();
+        if n2.is_nan() {
             f64::INFINITY
         } else {
-            n
+            n2
         }
     })
+    .sqrt()
 }
 
 /// The PPE multigrid's smoother in D dimensions: Gauss-Seidel sweeps in 2D,
@@ -366,11 +370,13 @@ impl<const D: usize> Solver<D> {
                     .sum(),
             ),
             ("nbr (full list)".into(), self.nbr.heap_bytes()),
-            ("nbr_n (re_n, x then x*)".into(), self.nbr_n.heap_bytes()),
+            (
+                "nbr_n (re_n at x, re_n + skin at x*)".into(),
+                self.nbr_n.heap_bytes(),
+            ),
             (
                 "filter_scratch".into(),
-                vec_bytes(&self.filter_scratch)
-                    + self.filter_scratch.iter().map(vec_bytes).sum::<usize>(),
+                crate::mem::vec_bytes_with(&self.filter_scratch, vec_bytes),
             ),
             ("x_star".into(), vec_bytes(&self.x_star)),
             ("u_star".into(), vec_bytes(&self.u_star)),
@@ -640,8 +646,7 @@ impl<const D: usize> Solver<D> {
     /// creeping deposit, docs/BENCH.md twentieth session); the operators skip
     /// the pairs beyond re_n by their zero weight (same bits).
     fn filter_at_positions(&mut self) {
-        let just_filtered = self.nbr_n_moved == Some(0.0) && self.nbr_n.cutoff == self.kernel.re_n;
-        if just_filtered || std::ptr::eq(self.list_within(self.kernel.re_n), &self.nbr_n) {
+        if std::ptr::eq(self.list_within(self.kernel.re_n), &self.nbr_n) {
             return;
         }
         self.nbr.filter_within(
@@ -658,15 +663,21 @@ impl<const D: usize> Solver<D> {
     /// such pair of `nbr`, else `nbr`. It does when `reach` plus twice the
     /// displacement since its filter stays within its radius (by the
     /// triangle inequality; with a slack far above the round-off of the
-    /// tracked displacements). Its rows keep `nbr`'s order, so the operator
+    /// tracked displacements); with no displacement at all, when `reach` is
+    /// within its radius (the filter pads its radius as `weight_sq` does).
+    /// Its rows keep `nbr`'s order, so the operator
     /// sums the same terms in the same order: the same bits, over a third of
     /// the entries in 2D (issue 7).
     fn list_within(&self, reach: f64) -> &NeighborList {
-        match self.nbr_n_moved {
-            Some(moved) if reach + 2.0 * moved + 1e-6 * self.kernel.l0 <= self.nbr_n.cutoff => {
-                &self.nbr_n
-            }
-            _ => &self.nbr,
+        let holds = match self.nbr_n_moved {
+            Some(0.0) => reach <= self.nbr_n.cutoff,
+            Some(moved) => reach + 2.0 * moved + 1e-6 * self.kernel.l0 <= self.nbr_n.cutoff,
+            None => false,
+        };
+        if holds {
+            &self.nbr_n
+        } else {
+            &self.nbr
         }
     }
 
@@ -1207,9 +1218,7 @@ impl<const D: usize> Solver<D> {
                 self.x_star[fs + f] += dv[f] * dt;
             }
         }
-        if self.nbr_n_moved.is_some() {
-            self.nbr_n_moved_by(largest_norm(&dv) * dt);
-        }
+        self.nbr_n_moved_by(largest_norm(&dv) * dt);
         self.grad = dv;
     }
 
