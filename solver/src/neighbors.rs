@@ -71,6 +71,37 @@ impl<const D: usize> Grid<D> {
         self.coords(x).is_some()
     }
 
+    /// Calls `f(first, last)` for the rows of cells around (and including)
+    /// `c` along the first axis: the cells `first..=last` are `c`'s neighbours
+    /// `x - 1 ..= x + 1` (clipped to the grid) at one of the 3^(D-1) offsets
+    /// of the other axes that exist, in ascending cell order. Cells are
+    /// numbered first axis fastest ([`Grid::index`]), so each row is a run of
+    /// consecutive cells, and a group's particles in it (sorted by cell) are
+    /// one index range: the same cells, in the same order, as
+    /// [`Grid::for_each_adjacent`].
+    #[inline]
+    pub fn for_each_adjacent_row(&self, c: &[usize; D], mut f: impl FnMut(usize, usize)) {
+        let lo0 = c[0].saturating_sub(1);
+        let hi0 = (c[0] + 1).min(self.dims[0] - 1);
+        let total = 3usize.pow(D as u32 - 1);
+        'outer: for m in 0..total {
+            let mut rem = m;
+            let mut cc = *c;
+            for k in 1..D {
+                let off = (rem % 3) as i64 - 1;
+                rem /= 3;
+                let v = c[k] as i64 + off;
+                if v < 0 || v >= self.dims[k] as i64 {
+                    continue 'outer;
+                }
+                cc[k] = v as usize;
+            }
+            cc[0] = lo0;
+            let first = self.index(&cc);
+            f(first, first + (hi0 - lo0));
+        }
+    }
+
     /// Calls `f(cell)` for the 3^D cells around (and including) `c` that exist.
     #[inline]
     pub fn for_each_adjacent(&self, c: &[usize; D], mut f: impl FnMut(usize)) {
@@ -368,6 +399,32 @@ fn reserve_with_slack(v: &mut Vec<u32>, total: usize) {
     }
 }
 
+/// Appends to `idx` every `j` in `run` other than `i` with `|pos[j] - xi|^2 <
+/// c2`, in ascending order. Branch-free: each candidate is written and the
+/// end moves on by the test's outcome, because about a third of the
+/// candidates pass, in no pattern a branch predictor learns (issue 7: the
+/// mispredicted branch of the pushing loop was most of the list build's
+/// time, which `perf` put at 15 % of a 1e4 dam break's step).
+#[inline]
+fn push_within<const D: usize>(
+    idx: &mut Vec<u32>,
+    run: std::ops::Range<usize>,
+    i: usize,
+    pos: &[SVector<f64, D>],
+    xi: &SVector<f64, D>,
+    c2: f64,
+) {
+    let start = idx.len();
+    idx.resize(start + run.len(), 0);
+    let out = &mut idx[start..];
+    let mut kept = 0;
+    for (j, x) in run.clone().zip(&pos[run]) {
+        out[kept] = j as u32;
+        kept += usize::from(((x - xi).norm_squared() < c2) & (j != i));
+    }
+    idx.truncate(start + kept);
+}
+
 /// The three groups' cell ranges.
 #[derive(Debug, Clone, Default)]
 pub struct GroupCells {
@@ -435,23 +492,18 @@ pub fn build_list_into<const D: usize>(
                     // sorted by cell, so every row comes out in ascending
                     // index order and the matrices built from it need no sort
                     // (issue 7: the per-row sort was 3.9 % of a 1e4 step).
-                    let mut adjacent = [0usize; 27];
-                    let mut n_adj = 0;
-                    grid.for_each_adjacent(&c, |cc| {
-                        adjacent[n_adj] = cc;
-                        n_adj += 1;
+                    // The adjacent cells as runs along the first axis (one
+                    // index range per run and group, `Grid::for_each_adjacent_row`).
+                    let mut rows_of_cells = [(0usize, 0usize); 9];
+                    let mut n_rows = 0;
+                    grid.for_each_adjacent_row(&c, |first, last| {
+                        rows_of_cells[n_rows] = (first, last);
+                        n_rows += 1;
                     });
                     for group in [&cells.dummy, &cells.wall, &cells.fluid] {
-                        for &cc in &adjacent[..n_adj] {
-                            for j in group.range(cc) {
-                                if j == i {
-                                    continue;
-                                }
-                                let d = pos[j] - xi;
-                                if d.norm_squared() < c2 {
-                                    idx.push(j as u32);
-                                }
-                            }
+                        for &(first, last) in &rows_of_cells[..n_rows] {
+                            let run = group.range(first).start..group.range(last).end;
+                            push_within(&mut idx, run, i, pos, &xi, c2);
                         }
                     }
                 }
@@ -573,12 +625,44 @@ mod tests {
         (p, list)
     }
 
+    /// The rows of adjacent cells cover the cells of `for_each_adjacent`, in
+    /// the same order, inside the grid, at its faces and corners, in 2D and 3D
+    /// (the list build walks the rows; its order is the matrices' order).
+    #[test]
+    fn adjacent_rows_are_the_adjacent_cells_in_order() {
+        fn check<const D: usize>(grid: &Grid<D>, c: [usize; D]) {
+            let mut cells = Vec::new();
+            grid.for_each_adjacent(&c, |cc| cells.push(cc));
+            let mut from_rows = Vec::new();
+            grid.for_each_adjacent_row(&c, |first, last| from_rows.extend(first..=last));
+            assert_eq!(from_rows, cells, "cell {c:?} of a grid {:?}", grid.dims);
+        }
+        let g2 = Grid::<2>::new(Vector2::zeros(), Vector2::new(5.0, 4.0), 1.0);
+        for x in 0..5 {
+            for y in 0..4 {
+                check(&g2, [x, y]);
+            }
+        }
+        // one cell wide along the first axis: rows of a single cell
+        let thin = Grid::<2>::new(Vector2::zeros(), Vector2::new(1.0, 3.0), 1.0);
+        check(&thin, [0, 1]);
+        let g3 = Grid::<3>::new(
+            nalgebra::Vector3::zeros(),
+            nalgebra::Vector3::new(4.0, 3.0, 3.0),
+            1.0,
+        );
+        for c in [[0, 0, 0], [1, 1, 1], [3, 2, 2], [2, 0, 1]] {
+            check(&g3, c);
+        }
+    }
+
     #[test]
     fn list_matches_brute_force() {
         let (p, list) = random_cloud(500, 12345, 0.1);
         for i in 0..p.len() {
-            let mut got: Vec<u32> = list.of(i).to_vec();
-            got.sort();
+            let got: Vec<u32> = list.of(i).to_vec();
+            // rows come out ascending (the matrices built from them skip the sort)
+            assert!(got.windows(2).all(|w| w[0] < w[1]), "particle {i}: {got:?}");
             let want: Vec<u32> = (0..p.len())
                 .filter(|&j| j != i && (p.pos[j] - p.pos[i]).norm() < 0.1)
                 .map(|j| j as u32)
