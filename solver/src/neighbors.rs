@@ -71,6 +71,28 @@ impl<const D: usize> Grid<D> {
         self.coords(x).is_some()
     }
 
+    /// Calls `f(cc)` for each cell that differs from `c` by -1, 0 or +1
+    /// along the axes `from..D` (the first of them fastest) and lies inside
+    /// the grid; the axes below `from` keep `c`'s coordinates.
+    #[inline]
+    fn for_each_offset(&self, c: &[usize; D], from: usize, mut f: impl FnMut([usize; D])) {
+        let total = 3usize.pow((D - from) as u32);
+        'outer: for m in 0..total {
+            let mut rem = m;
+            let mut cc = *c;
+            for k in from..D {
+                let off = (rem % 3) as i64 - 1;
+                rem /= 3;
+                let v = c[k] as i64 + off;
+                if v < 0 || v >= self.dims[k] as i64 {
+                    continue 'outer;
+                }
+                cc[k] = v as usize;
+            }
+            f(cc);
+        }
+    }
+
     /// Calls `f(first, last)` for the rows of cells around (and including)
     /// `c` along the first axis: the cells `first..=last` are `c`'s neighbours
     /// `x - 1 ..= x + 1` (clipped to the grid) at one of the 3^(D-1) offsets
@@ -83,43 +105,17 @@ impl<const D: usize> Grid<D> {
     pub fn for_each_adjacent_row(&self, c: &[usize; D], mut f: impl FnMut(usize, usize)) {
         let lo0 = c[0].saturating_sub(1);
         let hi0 = (c[0] + 1).min(self.dims[0] - 1);
-        let total = 3usize.pow(D as u32 - 1);
-        'outer: for m in 0..total {
-            let mut rem = m;
-            let mut cc = *c;
-            for k in 1..D {
-                let off = (rem % 3) as i64 - 1;
-                rem /= 3;
-                let v = c[k] as i64 + off;
-                if v < 0 || v >= self.dims[k] as i64 {
-                    continue 'outer;
-                }
-                cc[k] = v as usize;
-            }
+        self.for_each_offset(c, 1, |mut cc| {
             cc[0] = lo0;
             let first = self.index(&cc);
             f(first, first + (hi0 - lo0));
-        }
+        });
     }
 
     /// Calls `f(cell)` for the 3^D cells around (and including) `c` that exist.
     #[inline]
     pub fn for_each_adjacent(&self, c: &[usize; D], mut f: impl FnMut(usize)) {
-        let total = 3usize.pow(D as u32);
-        'outer: for m in 0..total {
-            let mut rem = m;
-            let mut cc = [0usize; D];
-            for k in 0..D {
-                let off = (rem % 3) as i64 - 1;
-                rem /= 3;
-                let v = c[k] as i64 + off;
-                if v < 0 || v >= self.dims[k] as i64 {
-                    continue 'outer;
-                }
-                cc[k] = v as usize;
-            }
-            f(self.index(&cc));
-        }
+        self.for_each_offset(c, 0, |cc| f(self.index(&cc)));
     }
 }
 
