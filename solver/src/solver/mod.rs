@@ -13,7 +13,7 @@ use crate::kernel::Kernel;
 use crate::limits::MAX_FIXED_STEP_COURANT;
 use crate::linalg::{MultiSystem, System};
 use crate::multigrid::Smoother;
-use crate::neighbors::{build_list, build_list_into, sort_by_cell, Grid, GroupCells, NeighborList};
+use crate::neighbors::{build_list, Grid, GroupCells, NeighborList};
 use crate::observe::{Clusters, Observables, Observer};
 use crate::par;
 use crate::particles::{Particles, NO_GATE};
@@ -26,97 +26,19 @@ use crate::sleep::{self, Sleep, SleepParams};
 use crate::solid_cells::SolidCells;
 use crate::viscosity;
 
+mod collision;
+mod lists;
+mod snapshot;
+
+pub use lists::PREDICTED_FILTER_SKIN;
+use lists::{largest_norm, sort_fluid, sort_walls};
+
 /// PPE systems with at least this many rows are preconditioned by aggregation
 /// multigrid (`multigrid.rs`), smaller ones by block IC(0). Measured on the 2D dam
 /// break (issue 7, docs/BENCH.md): multigrid takes 7.5 instead of 25 iterations at
 /// 3e3 particles and wins from there on; at 1.3e3 (lflow) IC(0) is still cheaper.
 /// `usize::MAX` switches multigrid off.
 pub const PPE_MULTIGRID_MIN_ROWS: usize = 2048;
-
-/// How far beyond re_n (in spacings) the list at the predicted positions
-/// reaches, so that it still holds every pair within re_n after the
-/// correction and the collision guard have moved the particles, and the
-/// shift can walk it ([`Solver::list_within`]). The re_n operators at x*
-/// skip the extra pairs by their zero weight (same bits). 0.1 l0 makes the
-/// list about 10 % longer in 2D (the area ratio (2.2 / 2.1)^2; not counted).
-/// Measured (docs/BENCH.md, twentieth session): the
-/// correction and the second guard moved no particle further than 0.014 l0
-/// in 5 s of `lflow` or 0.015 l0 in the first 200 steps of a 1e4-particle
-/// dam break; the built-in dam break's impact moves some up to 0.7 l0, and
-/// 4 % of its shifts to 2 s walk the full list instead.
-pub const PREDICTED_FILTER_SKIN: f64 = 0.1;
-
-/// The collision guard of MPS-Basic ([`Solver::collide`]) for one pair.
-struct CollisionGuard<'a, const D: usize> {
-    /// `collision_distance l0`.
-    distance: f64,
-    restitution: f64,
-    /// First non-dummy particle (dummies take no part).
-    first: usize,
-    fluid_start: usize,
-    /// u*, fluid-indexed (walls at rest).
-    vel: &'a [SVector<f64, D>],
-}
-
-impl<'a, const D: usize> CollisionGuard<'a, D> {
-    /// The scene's guard on particles `p` with fluid velocities `vel` (u*).
-    fn of(
-        spec: &crate::scene::SolverSpec,
-        l0: f64,
-        p: &Particles<D>,
-        vel: &'a [SVector<f64, D>],
-    ) -> Self {
-        CollisionGuard {
-            distance: spec.collision_distance * l0,
-            restitution: spec.restitution,
-            first: p.n_dummy,
-            fluid_start: p.fluid_start(),
-            vel,
-        }
-    }
-
-    /// Into `acc`: fluid particle i's velocity change from neighbour j at
-    /// `d = x_j - x_i`, `r2 = |d|^2`, when they are closer than the distance
-    /// and approach (walls: infinite mass).
-    #[inline]
-    fn add(&self, acc: &mut SVector<f64, D>, i: usize, j: usize, d: SVector<f64, D>, r2: f64) {
-        let fs = self.fluid_start;
-        if j < self.first {
-            return;
-        }
-        let r = r2.sqrt();
-        if r >= self.distance || r == 0.0 {
-            return;
-        }
-        let n = d / r;
-        let vj = if j >= fs {
-            self.vel[j - fs]
-        } else {
-            SVector::zeros()
-        };
-        let approach = (self.vel[i - fs] - vj).dot(&n);
-        if approach > 0.0 {
-            let share = if j >= fs { 0.5 } else { 1.0 };
-            *acc -= n * ((1.0 + self.restitution) * share * approach);
-        }
-    }
-}
-
-/// The largest Euclidean norm of `v`, infinite when one is NaN (so that a
-/// bound built from it fails, where `f64::max` would drop the NaN).
-/// The maximum is taken over the squared norms, with one square root in all
-/// (the square root is monotone: the same maximum up to its rounding).
-fn largest_norm<const D: usize>(v: &[SVector<f64, D>]) -> f64 {
-    par::max(v.len(), |f| {
-        let n2 = v[f].norm_squared();
-        if n2.is_nan() {
-            f64::INFINITY
-        } else {
-            n2
-        }
-    })
-    .sqrt()
-}
 
 /// The PPE multigrid's smoother in D dimensions: Gauss-Seidel sweeps in 2D,
 /// block IC(0) in 3D, where the sweeps were slower (`multigrid::Smoother`).
@@ -135,22 +57,6 @@ pub struct PhaseTimes {
     pub viscosity: f64,
     pub ppe_assembly_and_solve: f64,
     pub rest: f64,
-}
-
-/// Everything that a snapshot must hold (the rest is derived from the scene).
-#[derive(Serialize, Deserialize)]
-struct State<const D: usize> {
-    particles: Particles<D>,
-    time: f64,
-    steps: u64,
-    dt: f64,
-    gate_open: Vec<bool>,
-    inlet: Option<Inlet<D>>,
-    observer: Observer,
-    escaped: usize,
-    blocked: u64,
-    material: Material,
-    obs: Observables,
 }
 
 pub struct Solver<const D: usize> {
@@ -574,130 +480,6 @@ impl<const D: usize> Solver<D> {
         changed
     }
 
-    /// Remove escaped fluid, sort by cell and build the neighbour list at the current positions.
-    /// `vmax`: the largest fluid speed when known (any bound >= the speed of the
-    /// particles that remain; it only widens the search skin).
-    ///
-    /// The list of the last build is kept instead (no sort, no search; only
-    /// the re_n filter runs) while it still holds every pair this step can
-    /// bring within the effective radius, with a quarter spacing to spare:
-    /// `2 drift + 2 dt (vmax + g dt) + l0 / 4 <= skin`, where drift bounds how
-    /// far any fluid particle has moved since the build (the pair moves apart
-    /// or together by at most twice that) and the middle term is the step's own
-    /// reach, the one a fresh build sizes its skin by. Walls and dummies do not
-    /// move; a gate, an inlet particle, an escaped particle or a snapshot
-    /// forces a build. A wall row exists when fluid was in an adjacent cell at
-    /// the build, i.e. within at most two cells: a wall that gains fluid there
-    /// later has that fluid beyond re + skin / 2 and gets its row at the next
-    /// build. Slow flows (a creeping deposit, water at rest) build about every
-    /// `l0 / (8 v dt)` steps; a fast one (dam break) every step, as before.
-    fn prepare_neighbors(&mut self, dt: f64, vmax: Option<f64>) {
-        let fs = self.p.fluid_start();
-        let grid = &self.grid;
-        let outside: Vec<bool> = self.p.pos[fs..]
-            .iter()
-            .map(|x| !grid.contains(x) || !x.iter().all(|v| v.is_finite()))
-            .collect();
-        let n_out = outside.iter().filter(|o| **o).count();
-        if n_out > 0 {
-            self.escaped += n_out;
-            self.p.retain(|i| i < fs || !outside[i - fs]);
-        }
-        let vmax = vmax.unwrap_or_else(|| self.fluid_vmax());
-        let l0 = self.kernel.l0;
-        let reach = 2.0 * dt * (vmax + self.gravity.norm() * dt);
-        let forced = self
-            .nbr_rebuild
-            .swap(false, std::sync::atomic::Ordering::Relaxed);
-        if !forced
-            && n_out == 0
-            && self.walls_sorted
-            && 2.0 * self.nbr_drift + reach + 0.25 * l0 <= self.nbr_skin
-        {
-            // the same rows: `nbr_n` and its tracked motion stay valid
-            return;
-        }
-        if !self.walls_sorted {
-            sort_walls(&self.grid, &mut self.p, &mut self.cells);
-            self.walls_sorted = true;
-        }
-        sort_fluid(&self.grid, &mut self.p, &mut self.cells);
-        let cutoff = self.list_cutoff(reach);
-        self.nbr_skin = cutoff - self.kernel.re_n.max(self.kernel.re_l);
-        self.nbr_drift = 0.0;
-        self.nbr_builds += 1;
-        build_list_into(
-            &self.grid,
-            &self.cells,
-            &self.p,
-            &self.p.pos,
-            cutoff,
-            &mut self.nbr,
-        );
-        self.nbr_n_moved = None;
-    }
-
-    /// `nbr_n` holding every pair within re_n at the current positions,
-    /// filtered unless it already does: only the viscous prediction's re_n
-    /// operators need it (a water step that takes the explicit update skips
-    /// this pass over the list; issue 7). It does when the neighbour list was
-    /// kept and the last step moved no particle more than half of
-    /// [`PREDICTED_FILTER_SKIN`] since its filter at x* (most steps of a
-    /// creeping deposit, docs/BENCH.md twentieth session); the operators skip
-    /// the pairs beyond re_n by their zero weight (same bits).
-    fn filter_at_positions(&mut self) {
-        if std::ptr::eq(self.list_within(self.kernel.re_n), &self.nbr_n) {
-            return;
-        }
-        self.nbr.filter_within(
-            &self.p.pos,
-            self.kernel.re_n,
-            &mut self.filter_scratch,
-            &mut self.nbr_n,
-        );
-        self.nbr_n_moved = Some(0.0);
-    }
-
-    /// The list an operator that only sums pairs closer than `reach` (at the
-    /// positions the step has reached) walks: `nbr_n` when it holds every
-    /// such pair of `nbr`, else `nbr`. It does when `reach` plus twice the
-    /// displacement since its filter stays within its radius (by the
-    /// triangle inequality; with a slack far above the round-off of the
-    /// tracked displacements); with no displacement at all, when `reach` is
-    /// within its radius (the filter pads its radius as `weight_sq` does).
-    /// Its rows keep `nbr`'s order, so the operator
-    /// sums the same terms in the same order: the same bits, over a third of
-    /// the entries in 2D (issue 7).
-    fn list_within(&self, reach: f64) -> &NeighborList {
-        let holds = match self.nbr_n_moved {
-            Some(0.0) => reach <= self.nbr_n.cutoff,
-            Some(moved) => reach + 2.0 * moved + 1e-6 * self.kernel.l0 <= self.nbr_n.cutoff,
-            None => false,
-        };
-        if holds {
-            &self.nbr_n
-        } else {
-            &self.nbr
-        }
-    }
-
-    /// Add a displacement of every fluid particle of at most `d` to the
-    /// tracked motion since `nbr_n`'s filter (a non-finite `d` ends it).
-    fn nbr_n_moved_by(&mut self, d: f64) {
-        self.nbr_n_moved = match self.nbr_n_moved {
-            Some(m) if d.is_finite() => Some(m + d),
-            _ => None,
-        };
-    }
-
-    /// Cutoff of a fresh neighbour list: the larger effective radius plus a
-    /// skin of half a spacing or `reach` (how far a pair can close in the
-    /// step), whichever is larger, at most a grid cell.
-    fn list_cutoff(&self, reach: f64) -> f64 {
-        let re = self.kernel.re_n.max(self.kernel.re_l);
-        (re + (0.5 * self.kernel.l0).max(reach)).min(self.grid.cell)
-    }
-
     /// Effective viscosity and unyielded flag from the stored shear rates.
     fn update_rheology_fields(&mut self) {
         let nf = self.p.n_fluid();
@@ -1071,33 +853,6 @@ impl<const D: usize> Solver<D> {
         Ok(())
     }
 
-    /// Turns back the fluid steps from the current positions to x* that end
-    /// inside a wall or a closed gate ([`SolidCells::keep_out`]), and counts
-    /// them. One cell lookup per particle where nothing enters a wall.
-    fn keep_out_of_walls(&mut self) {
-        let fs = self.p.fluid_start();
-        let Solver {
-            solid,
-            p,
-            x_star,
-            u_star,
-            gate_open,
-            ..
-        } = self;
-        let mut blocked = 0;
-        let mut turned_back = 0.0f64;
-        for (f, v) in u_star.iter_mut().enumerate() {
-            let was = x_star[fs + f];
-            if solid.keep_out(&p.pos[fs + f], &mut x_star[fs + f], v, gate_open) {
-                blocked += 1;
-                let d = (x_star[fs + f] - was).norm();
-                turned_back = turned_back.max(if d.is_nan() { f64::INFINITY } else { d });
-            }
-        }
-        self.blocked += blocked;
-        self.nbr_n_moved_by(turned_back);
-    }
-
     /// Moves the corrected positions x* by the shifts of the `shifting`
     /// module (scale `|u| dt` of each particle's corrected velocity, 0 for an
     /// unyielded particle: a plug moves rigidly), with the free-surface flags
@@ -1133,93 +888,6 @@ impl<const D: usize> Solver<D> {
         }
         self.nbr_n_moved_by(largest_norm(&shift));
         self.grad = shift;
-    }
-
-    /// Collision guard of MPS-Basic: particles closer than `collision_distance l0`
-    /// and approaching exchange an impulse with restitution e (walls: infinite mass).
-    /// Applied to the predicted state (x*, u*) before the PPE, as in the
-    /// textbook code, so a near-coincident pair never reaches the number density
-    /// (w = re/r - 1 is singular at r = 0; there inside
-    /// [`Solver::collide_and_filter`]), and again after the correction (here,
-    /// over `nbr_n` when it holds the close pairs: [`Solver::list_within`]).
-    fn collide(&mut self, dt: f64) {
-        let fs = self.p.fluid_start();
-        let nf = self.p.n_fluid();
-        // `grad` is free here: not yet computed (predicted), or already applied
-        let mut dv = std::mem::take(&mut self.grad);
-        let guard = CollisionGuard::of(&self.spec, self.kernel.l0, &self.p, &self.u_star);
-        let nbr = self.list_within(guard.distance);
-        let pos = &self.x_star;
-        dv.resize(nf, SVector::zeros());
-        par::fill(&mut dv, |f| {
-            let i = fs + f;
-            let mut acc = SVector::<f64, D>::zeros();
-            for &j in nbr.of(i) {
-                let j = j as usize;
-                let d = pos[j] - pos[i];
-                // most pairs of the list lie far beyond dc: skipped without
-                // a square root; the others take the exact test, so no bit
-                // changes
-                let r2 = d.norm_squared();
-                if !crate::kernel::clearly_beyond(r2, guard.distance) {
-                    guard.add(&mut acc, i, j, d, r2);
-                }
-            }
-            acc
-        });
-        self.apply_collisions(dt, dv);
-    }
-
-    /// The first collision guard (on the predicted state) in one walk of the
-    /// full list with the filter of `nbr_n` at x*, within re_n +
-    /// [`PREDICTED_FILTER_SKIN`] (issue 7). The filter sees the positions
-    /// before the guard moves them; should the guard move a particle more
-    /// than half the skin, the filter is taken again after it.
-    fn collide_and_filter(&mut self, dt: f64) {
-        let nf = self.p.n_fluid();
-        let mut dv = std::mem::take(&mut self.grad);
-        let guard = CollisionGuard::of(&self.spec, self.kernel.l0, &self.p, &self.u_star);
-        dv.clear();
-        dv.resize(nf, SVector::zeros());
-        let radius = self.kernel.re_n + PREDICTED_FILTER_SKIN * self.kernel.l0;
-        // the fluid's rows are the list's last `nf` (it covers every particle
-        // here: an inlet's new ones force a build)
-        debug_assert_eq!(self.nbr.rows() + self.nbr.first, self.p.len());
-        self.nbr.filter_within_visiting(
-            &self.x_star,
-            radius,
-            &mut self.filter_scratch,
-            &mut self.nbr_n,
-            guard.distance,
-            &mut dv,
-            |acc, i, j, d, r2| guard.add(acc, i, j, d, r2),
-        );
-        self.nbr_n_moved = Some(0.0);
-        self.apply_collisions(dt, dv);
-        if !std::ptr::eq(self.list_within(self.kernel.re_n), &self.nbr_n) {
-            self.nbr.filter_within(
-                &self.x_star,
-                radius,
-                &mut self.filter_scratch,
-                &mut self.nbr_n,
-            );
-            self.nbr_n_moved = Some(0.0);
-        }
-    }
-
-    /// Add the collision guard's velocity changes `dv` (fluid-indexed) to
-    /// (x*, u*), and the displacement to `nbr_n`'s tracked motion.
-    fn apply_collisions(&mut self, dt: f64, dv: Vec<SVector<f64, D>>) {
-        let fs = self.p.fluid_start();
-        let nf = self.p.n_fluid();
-        for f in 0..nf {
-            if dv[f] != SVector::<f64, D>::zeros() {
-                self.u_star[f] += dv[f];
-                self.x_star[fs + f] += dv[f] * dt;
-            }
-        }
-        self.nbr_n_moved_by(largest_norm(&dv) * dt);
-        self.grad = dv;
     }
 
     fn emit(&mut self, dt: f64) {
@@ -1404,75 +1072,6 @@ impl<const D: usize> Solver<D> {
     pub fn tracer_paths(&self) -> &[(f64, Vec<[f64; 3]>)] {
         &self.observer.tracer_paths
     }
-
-    pub fn state_bytes(&self) -> Vec<u8> {
-        // the restored run builds a fresh list at its next step: so does this one
-        self.rebuild_neighbors_next_step();
-        let st = StateRef {
-            particles: &self.p,
-            time: self.time,
-            steps: self.steps,
-            dt: self.dt,
-            gate_open: &self.gate_open,
-            inlet: &self.inlet,
-            observer: &self.observer,
-            escaped: self.escaped,
-            blocked: self.blocked,
-            material: &self.material,
-            obs: &self.obs,
-        };
-        bincode::serialize(&st).unwrap_or_default()
-    }
-
-    pub fn restore_state_bytes(&mut self, bytes: &[u8]) -> Result<Material, SimError> {
-        let st: State<D> = bincode::DefaultOptions::new()
-            .with_fixint_encoding()
-            .allow_trailing_bytes()
-            .with_limit(1 << 34)
-            .deserialize(bytes)
-            .map_err(|e| SimError::Snapshot(format!("payload does not decode: {e}")))?;
-        if st.gate_open.len() != self.gate_times.len()
-            || st.particles.pos.len() != st.particles.vel.len()
-        {
-            return Err(SimError::Snapshot(
-                "payload does not match this scene".into(),
-            ));
-        }
-        self.p = st.particles;
-        self.time = st.time;
-        self.steps = st.steps;
-        self.dt = st.dt;
-        self.gate_open = st.gate_open;
-        self.inlet = st.inlet;
-        self.observer = st.observer;
-        self.escaped = st.escaped;
-        self.blocked = st.blocked;
-        self.rheology = Rheology::of(&st.material);
-        self.material = st.material.clone();
-        self.obs = st.obs;
-        self.walls_sorted = false;
-        self.prepare_neighbors(0.0, None);
-        self.rheology_inputs();
-        Ok(st.material)
-    }
-}
-
-use bincode::Options;
-
-/// Borrowing twin of `State` for serialization without copies.
-#[derive(Serialize)]
-struct StateRef<'a, const D: usize> {
-    particles: &'a Particles<D>,
-    time: f64,
-    steps: u64,
-    dt: f64,
-    gate_open: &'a Vec<bool>,
-    inlet: &'a Option<Inlet<D>>,
-    observer: &'a Observer,
-    escaped: usize,
-    blocked: u64,
-    material: &'a Material,
-    obs: &'a Observables,
 }
 
 /// Shear rates `gdot` of the current velocities (Shepard-smoothed when the
@@ -1503,55 +1102,6 @@ fn measure_rates<const D: usize>(
         rates.extend(raw.iter().map(viscosity::equivalent_rate));
     }
     sleep::keep_frozen(p, rates);
-}
-
-/// Sort the dummy and the wall particles by cell (each group in its own index
-/// range) and record their cell ranges in `cells`.
-fn sort_walls<const D: usize>(grid: &Grid<D>, p: &mut Particles<D>, cells: &mut GroupCells) {
-    let nd = p.n_dummy;
-    let fs = p.fluid_start();
-    let (perm_d, dummy) = sort_by_cell(grid, &p.pos[..nd], 0);
-    let (perm_w, wall) = sort_by_cell(grid, &p.pos[nd..fs], nd);
-    permute_range(p, 0, &perm_d);
-    permute_range(p, nd, &perm_w);
-    cells.dummy = dummy;
-    cells.wall = wall;
-}
-
-/// Sort the fluid particles by cell (after the walls: their index range
-/// follows) and record their cell ranges in `cells`; returns the permutation,
-/// `perm[new] = old` in fluid indices.
-fn sort_fluid<const D: usize>(
-    grid: &Grid<D>,
-    p: &mut Particles<D>,
-    cells: &mut GroupCells,
-) -> Vec<u32> {
-    let fs = p.fluid_start();
-    let (perm, fluid) = sort_by_cell(grid, &p.pos[fs..], fs);
-    p.permute_fluid(&perm);
-    cells.fluid = fluid;
-    perm
-}
-
-fn permute_range<const D: usize>(p: &mut Particles<D>, base: usize, perm: &[u32]) {
-    let n = perm.len();
-    let old_pos: Vec<_> = p.pos[base..base + n].to_vec();
-    let old_vel: Vec<_> = p.vel[base..base + n].to_vec();
-    let old_p: Vec<_> = p.pressure[base..base + n].to_vec();
-    let old_g: Vec<_> = p.shear_rate[base..base + n].to_vec();
-    let old_id: Vec<_> = p.id[base..base + n].to_vec();
-    let old_gate: Vec<_> = p.gate[base..base + n].to_vec();
-    let old_depth: Vec<_> = p.depth[base..base + n].to_vec();
-    for (k, &src) in perm.iter().enumerate() {
-        let s = src as usize;
-        p.pos[base + k] = old_pos[s];
-        p.vel[base + k] = old_vel[s];
-        p.pressure[base + k] = old_p[s];
-        p.shear_rate[base + k] = old_g[s];
-        p.id[base + k] = old_id[s];
-        p.gate[base + k] = old_gate[s];
-        p.depth[base + k] = old_depth[s];
-    }
 }
 
 #[cfg(test)]
