@@ -255,30 +255,23 @@ impl NeighborList {
         out.offsets.resize(rows + 1, 0);
         // pass 1, per chunk: bit k of the mask keeps the chunk's entry k, and
         // each row's count goes to offsets[r + 1]
-        let mark_row = |i: usize, bits: &mut [u64], row: usize| -> u32 {
-            let xi = pos[i];
-            let mut kept = 0;
-            for (m, &j) in self.of(i).iter().enumerate() {
-                // branch-free: the test is true for about a third, unpredictably
-                let keep = u64::from((pos[j as usize] - xi).norm_squared() < lim);
-                let b = row + m;
-                bits[b / 64] |= keep << (b % 64);
-                kept += keep as u32;
-            }
-            kept
-        };
-        let mark_and_visit_row = |i: usize, bits: &mut [u64], row: usize, acc: &mut T| -> u32 {
+        // row i's bits from bit `row` on, and its kept count; with `acc`, its
+        // close pairs visited on the way
+        let mark_row = |i: usize, bits: &mut [u64], row: usize, mut acc: Option<&mut T>| -> u32 {
             let xi = pos[i];
             let mut kept = 0;
             for (m, &j) in self.of(i).iter().enumerate() {
                 let d = pos[j as usize] - xi;
                 let r2 = d.norm_squared();
+                // branch-free: the test is true for about a third, unpredictably
                 let keep = u64::from(r2 < lim);
                 let b = row + m;
                 bits[b / 64] |= keep << (b % 64);
                 kept += keep as u32;
-                if !crate::kernel::clearly_beyond(r2, near) {
-                    visit(acc, i, j as usize, d, r2);
+                if let Some(acc) = acc.as_deref_mut() {
+                    if !crate::kernel::clearly_beyond(r2, near) {
+                        visit(acc, i, j as usize, d, r2);
+                    }
                 }
             }
             kept
@@ -295,11 +288,8 @@ impl NeighborList {
                 let r = lo + k;
                 let i = self.first + r;
                 let row = self.offsets[r] as usize - e0;
-                *c = if r >= first_visited {
-                    mark_and_visit_row(i, bits, row, &mut acc[r - acc_lo])
-                } else {
-                    mark_row(i, bits, row)
-                };
+                let visited = (r >= first_visited).then(|| &mut acc[r - acc_lo]);
+                *c = mark_row(i, bits, row, visited);
             }
         };
         // each chunk of rows gets its span of `visited` (empty before the
@@ -539,8 +529,6 @@ mod tests {
     use super::*;
     use nalgebra::Vector2;
 
-    /// `n` fluid particles at pseudo-random places in the unit square (seed
-    /// `seed`), sorted by the cells of size `h`, and their neighbour list within `h`.
     /// The visiting filter gives the plain filter's list, and visits, for the
     /// last rows only, every entry closer than `near` (padded as
     /// `clearly_beyond`) in the list's order: the sums it feeds are those of
@@ -593,6 +581,8 @@ mod tests {
         );
     }
 
+    /// `n` fluid particles at pseudo-random places in the unit square (seed
+    /// `seed`), sorted by the cells of size `h`, and their neighbour list within `h`.
     fn random_cloud(n: usize, seed: u64, h: f64) -> (Particles<2>, NeighborList) {
         let mut p = Particles::<2>::empty();
         let mut s = seed;
