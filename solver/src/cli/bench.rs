@@ -88,8 +88,8 @@ pub struct BenchConfig {
     pub threads: Vec<usize>,
     pub warmup: usize,
     pub steps: usize,
-    /// Rounds of the scaling cases (at least 1 is run; each case reports its
-    /// median round).
+    /// Rounds of the scaling cases (at least 1 is run,
+    /// [`BenchConfig::scaling_rounds`]; each case reports its median round).
     pub rounds: usize,
     /// (scene, simulated seconds) for the real-time factor
     pub realtime: Vec<(String, f64)>,
@@ -100,6 +100,11 @@ pub struct BenchConfig {
 }
 
 impl BenchConfig {
+    /// The rounds of the scaling cases that are run: `rounds`, at least 1.
+    fn scaling_rounds(&self) -> usize {
+        self.rounds.max(1)
+    }
+
     pub fn from_args(a: &BenchArgs) -> BenchConfig {
         let sizes = if !a.sizes.is_empty() {
             a.sizes.clone()
@@ -423,7 +428,7 @@ fn scaling_cases(sizes: &[usize], c: &BenchConfig, pb: &ProgressBar) -> Vec<Valu
             );
         }
     }
-    for _ in 0..c.rounds.max(1) {
+    for _ in 0..c.scaling_rounds() {
         for case in &mut live {
             if let Ok(k) = case {
                 if let Err(e) = k.time_round(c.steps, pb) {
@@ -632,7 +637,7 @@ pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
     sizes.sort_unstable_by(|a, b| b.cmp(a));
     let tmax = *c.threads.iter().max().unwrap_or(&1);
     let paired = c.paired_rounds > 0 && c.paired_steps > 0 && tmax > 1 && c.threads.contains(&1);
-    let work = (sizes.len() * c.threads.len() * c.steps * c.rounds.max(1)
+    let work = (sizes.len() * c.threads.len() * c.steps * c.scaling_rounds()
         + c.realtime.len() * c.threads.len()
         + if paired { c.paired_rounds } else { 0 }) as u64;
     let pb = bar(c.progress, work);
@@ -742,7 +747,7 @@ pub fn bench_report(c: &BenchConfig) -> Result<Value, String> {
         "scene": "dam-break (Martin & Moyce water column) with particle_spacing scaled",
         "warmup_steps": c.warmup,
         "steps": c.steps,
-        "rounds": c.rounds.max(1),
+        "rounds": c.scaling_rounds(),
         "rounds_note": "each round times `steps` steps of every scaling case in turn (largest first); each case reports its median round by wall time, and round_time_per_step_s lists every round",
         "scaling": cases,
         "particle_steps_per_s": psps,
