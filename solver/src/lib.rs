@@ -23,6 +23,7 @@
 
 #[cfg(feature = "cli")]
 pub mod cli;
+pub mod energy;
 pub mod error;
 pub mod gauss_seidel;
 pub mod inlet;
@@ -52,6 +53,7 @@ mod test_util;
 pub mod validate;
 pub mod viscosity;
 
+pub use energy::{EnergyBudget, PhaseEnergies};
 pub use error::{SceneError, SimError};
 pub use observe::Observables;
 pub use par::pool as thread_pool;

@@ -277,6 +277,12 @@ impl Simulation {
         dispatch!(self, s => s.domain())
     }
 
+    /// The fluid's mechanical energy budget by phase of the step, when the
+    /// scene sets `observe.energy_budget` (see [`crate::energy`]); None otherwise.
+    pub fn energy_budget(&self) -> Option<crate::EnergyBudget> {
+        dispatch!(self, s => s.energy_budget())
+    }
+
     /// Positions of the tracer particles over time: (time, positions) rows.
     pub fn tracer_paths(&self) -> &[(f64, Vec<[f64; 3]>)] {
         dispatch!(self, s => s.tracer_paths())

@@ -5,16 +5,42 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use crate::{Observables, ParticleState, Simulation};
+use crate::{EnergyBudget, Observables, ParticleState, Simulation};
 
-/// One row of series.csv.
+/// One row of series.csv: the observables, and the energy budget when the
+/// scene keeps one (`observe.energy_budget`).
 #[derive(Debug, Clone, Copy)]
-pub struct SeriesRow(pub Observables);
+pub struct SeriesRow(pub Observables, pub Option<EnergyBudget>);
 
 pub const SERIES_HEADER: &str = "time_s,flow_distance_m,front_position_m,front_velocity_m_s,unyielded_fraction,kinetic_energy_j,max_speed_m_s,dt_s,ppe_iterations,viscosity_iterations,particle_count,escaped_particles,poured_volume_m3,sleeping_particles,blocked_wall_crossings";
 
 impl SeriesRow {
+    /// The row of `sim` now.
+    pub fn of(sim: &Simulation) -> Self {
+        SeriesRow(sim.observables(), sim.energy_budget())
+    }
+
+    /// The header of series.csv: [`SERIES_HEADER`], then the budget's
+    /// columns when `with_budget`.
+    pub fn header(with_budget: bool) -> String {
+        let mut h = String::from(SERIES_HEADER);
+        if with_budget {
+            h.push(',');
+            h.push_str(&EnergyBudget::csv_header());
+        }
+        h
+    }
+
     pub fn csv(&self) -> String {
+        let mut row = self.observables_csv();
+        if let Some(b) = &self.1 {
+            row.push(',');
+            row.push_str(&b.csv());
+        }
+        row
+    }
+
+    fn observables_csv(&self) -> String {
         let o = &self.0;
         format!(
             "{:.6},{:.6},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.3e},{},{},{},{},{:.6e},{},{}",
@@ -81,6 +107,9 @@ pub struct Summary {
     #[serde(flatten)]
     pub spread: serde_json::Map<String, serde_json::Value>,
     pub nan_detected: bool,
+    /// The energy budget at the end (`observe.energy_budget`; absent when off).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub energy_budget: Option<EnergyBudget>,
 }
 
 /// The spread entries of summary.json (empty for a scene without a spread centre).

@@ -6,7 +6,7 @@ use std::time::Instant;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::output::{self, SeriesRow, Summary, SERIES_HEADER};
+use super::output::{self, SeriesRow, Summary};
 use super::{apply, plots, Overrides};
 use crate::{ParticleState, Scene, Simulation};
 
@@ -32,6 +32,10 @@ pub struct RunArgs {
     /// Frames per simulated second in the MCAP file
     #[arg(long, value_name = "HZ", default_value_t = 20.0)]
     pub mcap_rate: f64,
+    /// Book the fluid's mechanical energy by phase of the step (the scene's
+    /// `observe.energy_budget`): columns in series.csv, sums in summary.json
+    #[arg(long)]
+    pub energy_budget: bool,
 }
 
 /// Interval of simulated time between rows of series.csv (s).
@@ -46,6 +50,9 @@ pub struct RunOutcome {
 fn build_scene(args: &RunArgs) -> Result<Scene, String> {
     let mut scene = Scene::load(&args.scene).map_err(|e| e.to_string())?;
     apply(&mut scene, &args.overrides)?;
+    if args.energy_budget {
+        scene.observe.energy_budget = true;
+    }
     Ok(scene)
 }
 
@@ -105,7 +112,7 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
     let frame_times = [0.1 * end, 0.3 * end];
     let mut frames: Vec<(f64, Vec<ParticleState>)> = vec![(0.0, sim.fluid_particles())];
     let mut next_frame = 0;
-    let mut series = vec![SeriesRow(sim.observables())];
+    let mut series = vec![SeriesRow::of(&sim)];
     let mut next_row = SERIES_DT;
     let mut at_s: serde_json::Map<String, serde_json::Value> = serde_json::Map::new();
     let checkpoints = [1.0, 2.0, 4.0, 6.0];
@@ -127,7 +134,7 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         }
         let o = sim.observables();
         if o.time_s >= next_row - 1e-12 {
-            series.push(SeriesRow(o));
+            series.push(SeriesRow::of(&sim));
             next_row += SERIES_DT;
             if let Some(d) = sim.spread_diameter() {
                 spread.update(o.time_s, d);
@@ -168,7 +175,7 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
     bar.finish_and_clear();
     let last = sim.observables();
     if series.last().map(|r| r.0.time_s) != Some(last.time_s) {
-        series.push(SeriesRow(last));
+        series.push(SeriesRow::of(&sim));
     }
     frames.push((last.time_s, sim.fluid_particles()));
     let ps = sim.fluid_particles();
@@ -212,6 +219,7 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         flow_distance_at_s: at_s,
         spread: output::spread_map(&sim, &spread),
         nan_detected: nan,
+        energy_budget: sim.energy_budget(),
     };
     write_outputs(
         &out_dir,
@@ -248,7 +256,7 @@ fn write_outputs(
     let io = |e: std::io::Error| format!("cannot write into {}: {e}", dir.display());
     let json = serde_json::to_string_pretty(summary).map_err(|e| e.to_string())?;
     std::fs::write(dir.join("summary.json"), json + "\n").map_err(io)?;
-    let mut csv = String::from(SERIES_HEADER);
+    let mut csv = SeriesRow::header(sim.energy_budget().is_some());
     csv.push('\n');
     for r in series {
         csv.push_str(&r.csv());
@@ -360,4 +368,64 @@ pub fn report(o: &RunOutcome) {
     println!("escaped          {}", s.escaped_particles);
     println!("blocked at walls {}", s.blocked_wall_crossings);
     println!("outputs          {}", o.out_dir.display());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn short_run(dir: &Path, energy_budget: bool) -> RunOutcome {
+        let args = RunArgs {
+            scene: "dam-break".into(),
+            overrides: Overrides {
+                end_time: Some(0.03),
+                ..Default::default()
+            },
+            out: Some(dir.to_path_buf()),
+            quiet: true,
+            no_plots: true,
+            mcap: None,
+            mcap_rate: 20.0,
+            energy_budget,
+        };
+        run(&args).unwrap()
+    }
+
+    /// `--energy-budget` adds the budget's columns to every row of
+    /// series.csv and its sums to summary.json; without it the files are as
+    /// before.
+    #[test]
+    fn energy_budget_columns_and_summary() {
+        let base = std::env::temp_dir().join(format!("cmps-budget-{}", std::process::id()));
+        for on in [false, true] {
+            let dir = base.join(if on { "on" } else { "off" });
+            let outcome = short_run(&dir, on);
+            let csv = std::fs::read_to_string(dir.join("series.csv")).unwrap();
+            let mut lines = csv.lines();
+            let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+            let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+            assert!(rows.len() > 2);
+            assert!(rows.iter().all(|r| r.len() == header.len()), "ragged rows");
+            let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+            let json: serde_json::Value = serde_json::from_str(&summary).unwrap();
+            if on {
+                let k = header
+                    .iter()
+                    .position(|h| *h == "budget_prediction_j")
+                    .unwrap();
+                assert_eq!(header[k - 2], "potential_energy_j");
+                assert_eq!(*header.last().unwrap(), "budget_inlet_j");
+                // gravity's work is booked from the first step on: the sum falls
+                let last: f64 = rows.last().unwrap()[k].parse().unwrap();
+                assert!(last < 0.0, "prediction sum {last}");
+                let b = &json["energy_budget"];
+                assert!(b["since_start"]["prediction_j"].as_f64().unwrap() < 0.0);
+                assert!(outcome.summary.energy_budget.is_some());
+            } else {
+                assert_eq!(header.join(","), output::SERIES_HEADER);
+                assert!(json.get("energy_budget").is_none());
+            }
+        }
+        let _ = std::fs::remove_dir_all(&base);
+    }
 }

@@ -56,6 +56,7 @@ pub fn sweep(a: &SweepArgs) -> Result<(), String> {
                 no_plots: false,
                 mcap: None,
                 mcap_rate: 20.0,
+                energy_budget: false,
             };
             run(&args).map_err(|e| format!("yield stress {tau} Pa: {e}"))
         })

@@ -311,6 +311,10 @@ pub struct ObserveSpec {
     /// Spread diameters (m) whose arrival times are reported (slump flow: T500 at 0.5 m).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub spread_arrival_diameters: Vec<f64>,
+    /// Book the fluid's mechanical energy phase by phase (`crate::energy`):
+    /// `series.csv` gains the columns, `summary.json` the sums. Off by default.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub energy_budget: bool,
 }
 
 impl Default for ObserveSpec {
@@ -323,6 +327,7 @@ impl Default for ObserveSpec {
             tracers: Vec::new(),
             spread_center: None,
             spread_arrival_diameters: Vec::new(),
+            energy_budget: false,
         }
     }
 }

@@ -7,6 +7,7 @@ use std::sync::OnceLock;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
+use crate::energy::{self, EnergyBudget, PhaseEnergies};
 use crate::error::SimError;
 use crate::inlet::Inlet;
 use crate::kernel::Kernel;
@@ -89,6 +90,8 @@ pub struct Solver<const D: usize> {
     obs: Observables,
     /// The cells fluid must not enter (`solid_cells`).
     solid: SolidCells<D>,
+    /// The mechanical energy budget (`observe.energy_budget`; the `energy` module).
+    budget: Option<EnergyBudget>,
 
     grid: Grid<D>,
     cells: GroupCells,
@@ -215,6 +218,7 @@ impl<const D: usize> Solver<D> {
             blocked: 0,
             obs: Observables::default(),
             solid: built.solid,
+            budget: scene.observe.energy_budget.then(EnergyBudget::default),
             grid,
             cells: GroupCells::default(),
             walls_sorted: false,
@@ -251,6 +255,7 @@ impl<const D: usize> Solver<D> {
         solver.prepare_neighbors(0.0, None);
         solver.rheology_inputs();
         solver.observe();
+        solver.update_budget_energies();
         solver.record_tracers();
         Ok(solver)
     }
@@ -688,7 +693,10 @@ impl<const D: usize> Solver<D> {
                 reason: format!("time step is {dt}"),
             });
         }
+        let mut e = [0.0; 10];
+        e[0] = self.budget_energy(&self.p.vel[self.p.fluid_start()..], &self.p.pos);
         self.prepare_neighbors(dt, Some(vmax));
+        e[1] = self.budget_energy(&self.p.vel[self.p.fluid_start()..], &self.p.pos);
         let sleep_prm = SleepParams::of(
             &self.spec,
             &self.kernel,
@@ -736,7 +744,9 @@ impl<const D: usize> Solver<D> {
             self.x_star[fs + f] += self.u_star[f] * dt;
         }
 
+        e[2] = self.budget_energy(&self.u_star, &self.x_star);
         self.collide_and_filter(dt);
+        e[3] = self.budget_energy(&self.u_star, &self.x_star);
 
         // 3. number density and PPE at x*
         pressure::number_density(
@@ -800,16 +810,22 @@ impl<const D: usize> Solver<D> {
         }
         self.nbr_n_moved_by(largest_norm(&self.grad) * (dt * dt / rho));
 
+        e[4] = self.budget_energy(&self.u_star, &self.x_star);
+
         // 5. collision guard
         self.collide(dt);
+        e[5] = self.budget_energy(&self.u_star, &self.x_star);
 
         // 5b. particle shifting (the `shifting` module), on the corrected state
         if self.spec.particle_shifting > 0.0 {
             self.shift(dt);
         }
 
+        e[6] = self.budget_energy(&self.u_star, &self.x_star);
+
         // 5c. no fluid centre inside a wall or a closed gate
         self.keep_out_of_walls();
+        e[7] = self.budget_energy(&self.u_star, &self.x_star);
 
         // 6. divergence check: refuse the step, keep the previous state
         let finite = |v: &SVector<f64, D>| v.iter().all(|c| c.is_finite());
@@ -825,6 +841,7 @@ impl<const D: usize> Solver<D> {
             self.nbr_n_moved = None;
         }
         self.sleep.hold(&self.p, &mut self.u_star, &mut self.x_star);
+        e[8] = self.budget_energy(&self.u_star, &self.x_star);
         let moved = par::max(nf, |f| (self.x_star[fs + f] - self.p.pos[fs + f]).norm());
         self.nbr_drift += moved;
         self.p.pos[fs..].copy_from_slice(&self.x_star[fs..]);
@@ -837,6 +854,10 @@ impl<const D: usize> Solver<D> {
         // 7. inlet
         if self.inlet.is_some() {
             self.emit(dt);
+        }
+        if self.budget.is_some() {
+            e[9] = self.budget_energy(&self.p.vel[self.p.fluid_start()..], &self.p.pos);
+            self.record_budget(&e);
         }
         self.obs.ppe_iterations = ppe_stats.iterations;
         self.obs.ppe_converged = ppe_stats.converged;
@@ -1026,6 +1047,67 @@ impl<const D: usize> Solver<D> {
 
     pub fn observables(&self) -> Observables {
         self.obs
+    }
+
+    /// The mechanical energy budget, when the scene asks for it
+    /// (`observe.energy_budget`; the `energy` module).
+    pub fn energy_budget(&self) -> Option<EnergyBudget> {
+        self.budget
+    }
+
+    /// The fluid's mechanical energy (J) with fluid velocities `u` (indexed
+    /// from the first fluid particle) at positions `x` (every particle), while
+    /// the budget is on; 0 otherwise, at the cost of a test.
+    fn budget_energy(&self, u: &[SVector<f64, D>], x: &[SVector<f64, D>]) -> f64 {
+        if self.budget.is_none() {
+            return 0.0;
+        }
+        let (kinetic, potential) = self.fluid_energies(u, &x[self.p.fluid_start()..]);
+        kinetic + potential
+    }
+
+    fn fluid_energies(&self, u: &[SVector<f64, D>], x: &[SVector<f64, D>]) -> (f64, f64) {
+        energy::mechanical(
+            self.material.density * self.particle_volume,
+            &self.gravity,
+            u,
+            x,
+        )
+    }
+
+    /// Books a step's energies `e` (taken before and after each phase, in the
+    /// order of [`PhaseEnergies`]) and the energy now.
+    fn record_budget(&mut self, e: &[f64; 10]) {
+        let d = |k: usize| e[k + 1] - e[k];
+        let step = PhaseEnergies {
+            escaped_j: d(0),
+            prediction_j: d(1),
+            first_guard_j: d(2),
+            correction_j: d(3),
+            second_guard_j: d(4),
+            shift_j: d(5),
+            wall_guard_j: d(6),
+            sleep_j: d(7),
+            inlet_j: d(8),
+        };
+        if let Some(b) = self.budget.as_mut() {
+            b.last_step = step;
+            b.since_start.add(&step);
+        }
+        self.update_budget_energies();
+    }
+
+    /// The budget's kinetic and potential energy of the particles as they are.
+    fn update_budget_energies(&mut self) {
+        if self.budget.is_none() {
+            return;
+        }
+        let fs = self.p.fluid_start();
+        let (kinetic, potential) = self.fluid_energies(&self.p.vel[fs..], &self.p.pos[fs..]);
+        if let Some(b) = self.budget.as_mut() {
+            b.kinetic_energy_j = kinetic;
+            b.potential_energy_j = potential;
+        }
     }
 
     /// Arrival times of the scene's `observe.arrival_distances`.

@@ -5,6 +5,7 @@ use bincode::Options;
 use serde::{Deserialize, Serialize};
 
 use super::Solver;
+use crate::energy::EnergyBudget;
 use crate::error::SimError;
 use crate::inlet::Inlet;
 use crate::observe::{Observables, Observer};
@@ -26,6 +27,7 @@ struct State<const D: usize> {
     blocked: u64,
     material: Material,
     obs: Observables,
+    budget: Option<EnergyBudget>,
 }
 
 /// Borrowing twin of `State` for serialization without copies.
@@ -42,6 +44,7 @@ struct StateRef<'a, const D: usize> {
     blocked: u64,
     material: &'a Material,
     obs: &'a Observables,
+    budget: &'a Option<EnergyBudget>,
 }
 
 impl<const D: usize> Solver<D> {
@@ -60,6 +63,7 @@ impl<const D: usize> Solver<D> {
             blocked: self.blocked,
             material: &self.material,
             obs: &self.obs,
+            budget: &self.budget,
         };
         bincode::serialize(&st).unwrap_or_default()
     }
@@ -90,6 +94,10 @@ impl<const D: usize> Solver<D> {
         self.rheology = Rheology::of(&st.material);
         self.material = st.material.clone();
         self.obs = st.obs;
+        // the budget goes on from the snapshot's sums where this scene keeps one
+        if self.budget.is_some() {
+            self.budget = Some(st.budget.unwrap_or_default());
+        }
         self.walls_sorted = false;
         self.prepare_neighbors(0.0, None);
         self.rheology_inputs();
