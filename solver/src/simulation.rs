@@ -64,7 +64,10 @@ pub struct Snapshot {
     bytes: Vec<u8>,
 }
 
-const SNAPSHOT_MAGIC: &[u8; 8] = b"CMPSNAP1";
+/// Header of the snapshot format. Version 2 (twenty-second session) carries
+/// the energy budget (`observe.energy_budget`) in the payload; a version 1
+/// payload would not decode, so its header is refused up front.
+const SNAPSHOT_MAGIC: &[u8; 8] = b"CMPSNAP2";
 
 impl Snapshot {
     /// Serialized form (for fmi2SerializeFMUstate and files).
@@ -80,7 +83,7 @@ impl Snapshot {
     pub fn from_bytes(bytes: &[u8]) -> Result<Snapshot, SimError> {
         if bytes.len() < 8 + 8 || &bytes[..8] != SNAPSHOT_MAGIC {
             return Err(SimError::Snapshot(
-                "not a concrete-mps snapshot (bad header)".into(),
+                "not a concrete-mps snapshot of this version (bad header)".into(),
             ));
         }
         Ok(Snapshot {
