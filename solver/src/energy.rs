@@ -60,7 +60,8 @@ pub struct PhaseEnergies {
 }
 
 impl PhaseEnergies {
-    /// Column names of [`PhaseEnergies::csv`], each prefixed with `prefix`.
+    /// The phases' names, in the order of [`PhaseEnergies::values`]
+    /// (`series.csv` prefixes them with `budget_`).
     pub const NAMES: [&'static str; 9] = [
         "escaped_j",
         "prediction_j",
