@@ -108,12 +108,11 @@ impl PhaseEnergies {
     }
 }
 
-/// The budget of a run: the energy now, the last step's phases, and their
-/// sums since the run started.
+/// The budget of a run: the potential energy now, the last step's phases,
+/// and their sums since the run started. The kinetic energy now is
+/// [`crate::Observables::kinetic_energy_j`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct EnergyBudget {
-    /// Kinetic energy of the fluid now (J).
-    pub kinetic_energy_j: f64,
     /// Potential energy of the fluid in gravity now, `-sum m g.x` (J; zero at
     /// the scene's origin).
     pub potential_energy_j: f64,

@@ -40,10 +40,10 @@ fn closed_budget(mut scene: Scene, steps: usize) -> PhaseEnergies {
         let e_now = mechanical_energy(&sim);
         // round-off of sums of a few thousand terms of the size of the energy
         let tol = 1e-10 * e_now.abs().max(1e-3);
+        let kinetic = sim.observables().kinetic_energy_j;
         assert!(
-            (b.kinetic_energy_j + b.potential_energy_j - e_now).abs() <= tol,
-            "{name} step {k}: budget's energy {} + {} against {e_now}",
-            b.kinetic_energy_j,
+            (kinetic + b.potential_energy_j - e_now).abs() <= tol,
+            "{name} step {k}: kinetic {kinetic} + budget's potential {} against {e_now}",
             b.potential_energy_j
         );
         assert!(
@@ -169,7 +169,7 @@ energy_budget = true
 
 #[test]
 fn the_budget_is_off_by_default_and_a_snapshot_carries_it_on() {
-    let plain = Simulation::from_scene(&Scene::builtin("dam-break").unwrap()).unwrap();
+    let mut plain = Simulation::from_scene(&Scene::builtin("dam-break").unwrap()).unwrap();
     assert!(plain.energy_budget().is_none());
 
     let mut scene = Scene::builtin("dam-break").unwrap();
@@ -179,6 +179,9 @@ fn the_budget_is_off_by_default_and_a_snapshot_carries_it_on() {
         a.step().unwrap();
     }
     let snap = a.snapshot();
+    // the budget is part of the scene's fingerprint: a run without one
+    // refuses the snapshot rather than book from the middle
+    assert!(plain.restore(&snap).is_err());
     let mut b = Simulation::from_scene(&scene).unwrap();
     b.restore(&snap).unwrap();
     for _ in 0..15 {

@@ -2,6 +2,7 @@
 //! viscous prediction (implicit) -> number density -> PPE -> correction ->
 //! collision guard -> observers. One neighbour list per step serves every operator.
 
+use std::mem::take;
 use std::sync::OnceLock;
 
 use nalgebra::{SMatrix, SVector};
@@ -12,7 +13,7 @@ use crate::error::SimError;
 use crate::inlet::Inlet;
 use crate::kernel::Kernel;
 use crate::limits::MAX_FIXED_STEP_COURANT;
-use crate::linalg::{MultiSystem, System};
+use crate::linalg::{MultiSystem, SolveStats, System};
 use crate::multigrid::Smoother;
 use crate::neighbors::{build_list, Grid, GroupCells, NeighborList};
 use crate::observe::{Clusters, Observables, Observer};
@@ -23,7 +24,7 @@ use crate::rheology::Rheology;
 use crate::scene::{Material, ObserveSpec, Scene, SolverSpec, TimeControl};
 use crate::setup;
 use crate::shifting;
-use crate::sleep::{self, Sleep, SleepParams};
+use crate::sleep::{self, Awake, Sleep, SleepParams};
 use crate::solid_cells::SolidCells;
 use crate::viscosity;
 
@@ -255,7 +256,13 @@ impl<const D: usize> Solver<D> {
         solver.prepare_neighbors(0.0, None);
         solver.rheology_inputs();
         solver.observe();
-        solver.update_budget_energies();
+        if solver.budget.is_some() {
+            let (_, potential) = solver.energies_now();
+            solver.budget = Some(EnergyBudget {
+                potential_energy_j: potential,
+                ..Default::default()
+            });
+        }
         solver.record_tracers();
         Ok(solver)
     }
@@ -693,6 +700,9 @@ impl<const D: usize> Solver<D> {
                 reason: format!("time step is {dt}"),
             });
         }
+        // The energy budget's marks: the fluid's mechanical energy before
+        // and after each phase, in the order of `PhaseEnergies` (all 0 while
+        // the budget is off).
         let mut e = [0.0; 10];
         e[0] = self.budget_energy(&self.p.vel[self.p.fluid_start()..], &self.p.pos);
         self.prepare_neighbors(dt, Some(vmax));
@@ -719,21 +729,16 @@ impl<const D: usize> Solver<D> {
         // The viscous system borrows the PPE's matrix and factor buffers for
         // its solve and hands them back: one set serves both systems.
         self.visc_sys.swap_storage(&mut self.ppe_sys);
-        let visc_stats = viscosity::implicit_predict(
-            &self.kernel,
-            &self.p,
-            &self.nbr,
-            &self.p.derived.viscosity,
-            &self.wall_gap,
-            rho,
+        let (mut sys, mut u_star) = (take(&mut self.visc_sys), take(&mut self.u_star));
+        let visc_stats = self.viscous_predict(
             dt,
-            &self.gravity,
             &self.pressure_accel,
             self.sleep.unknowns(),
             self.spec.viscosity_tolerance,
-            &mut self.visc_sys,
-            &mut self.u_star,
+            &mut sys,
+            &mut u_star,
         );
+        (self.visc_sys, self.u_star) = (sys, u_star);
         self.visc_sys.swap_storage(&mut self.ppe_sys);
         let t2 = std::time::Instant::now();
 
@@ -856,8 +861,9 @@ impl<const D: usize> Solver<D> {
             self.emit(dt);
         }
         if self.budget.is_some() {
-            e[9] = self.budget_energy(&self.p.vel[self.p.fluid_start()..], &self.p.pos);
-            self.record_budget(&e);
+            let (kinetic, potential) = self.energies_now();
+            e[9] = kinetic + potential;
+            self.record_budget(&e, potential);
         }
         self.obs.ppe_iterations = ppe_stats.iterations;
         self.obs.ppe_converged = ppe_stats.converged;
@@ -1049,6 +1055,36 @@ impl<const D: usize> Solver<D> {
         self.obs
     }
 
+    /// The viscous prediction `u*` of the current state over a step `dt`
+    /// (`viscosity::implicit_predict`) with the pressure acceleration `accel`
+    /// (fluid-indexed), for the unknowns of `awake` (None: every fluid
+    /// particle), solved in `sys` into `out`.
+    fn viscous_predict(
+        &self,
+        dt: f64,
+        accel: &[SVector<f64, D>],
+        awake: Option<&Awake>,
+        tol: f64,
+        sys: &mut MultiSystem<D>,
+        out: &mut Vec<SVector<f64, D>>,
+    ) -> SolveStats {
+        viscosity::implicit_predict(
+            &self.kernel,
+            &self.p,
+            &self.nbr,
+            &self.p.derived.viscosity,
+            &self.wall_gap,
+            self.material.density,
+            dt,
+            &self.gravity,
+            accel,
+            awake,
+            tol,
+            sys,
+            out,
+        )
+    }
+
     /// The mechanical energy budget, when the scene asks for it
     /// (`observe.energy_budget`; the `energy` module).
     pub fn energy_budget(&self) -> Option<EnergyBudget> {
@@ -1066,6 +1102,12 @@ impl<const D: usize> Solver<D> {
         kinetic + potential
     }
 
+    /// Kinetic and potential energy (J) of the fluid particles as they are.
+    fn energies_now(&self) -> (f64, f64) {
+        let fs = self.p.fluid_start();
+        self.fluid_energies(&self.p.vel[fs..], &self.p.pos[fs..])
+    }
+
     fn fluid_energies(&self, u: &[SVector<f64, D>], x: &[SVector<f64, D>]) -> (f64, f64) {
         energy::mechanical(
             self.material.density * self.particle_volume,
@@ -1076,8 +1118,8 @@ impl<const D: usize> Solver<D> {
     }
 
     /// Books a step's energies `e` (taken before and after each phase, in the
-    /// order of [`PhaseEnergies`]) and the energy now.
-    fn record_budget(&mut self, e: &[f64; 10]) {
+    /// order of [`PhaseEnergies`]) and the potential energy now.
+    fn record_budget(&mut self, e: &[f64; 10], potential: f64) {
         let d = |k: usize| e[k + 1] - e[k];
         let step = PhaseEnergies {
             escaped_j: d(0),
@@ -1091,22 +1133,9 @@ impl<const D: usize> Solver<D> {
             inlet_j: d(8),
         };
         if let Some(b) = self.budget.as_mut() {
+            b.potential_energy_j = potential;
             b.last_step = step;
             b.since_start.add(&step);
-        }
-        self.update_budget_energies();
-    }
-
-    /// The budget's kinetic and potential energy of the particles as they are.
-    fn update_budget_energies(&mut self) {
-        if self.budget.is_none() {
-            return;
-        }
-        let fs = self.p.fluid_start();
-        let (kinetic, potential) = self.fluid_energies(&self.p.vel[fs..], &self.p.pos[fs..]);
-        if let Some(b) = self.budget.as_mut() {
-            b.kinetic_energy_j = kinetic;
-            b.potential_energy_j = potential;
         }
     }
 
@@ -1189,7 +1218,6 @@ fn measure_rates<const D: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::linalg::SolveStats;
 
     /// The wall guard works on the step's own buffers: a fluid particle
     /// whose x* lies inside the floor goes back to its height, keeps its
@@ -1621,21 +1649,7 @@ mod tests {
     ) -> (Vec<SVector<f64, 2>>, SolveStats) {
         let mut u = Vec::new();
         let mut sys = MultiSystem::with_incomplete_cholesky();
-        let st = viscosity::implicit_predict(
-            &s.kernel,
-            &s.p,
-            &s.nbr,
-            &s.p.derived.viscosity,
-            &s.wall_gap,
-            s.material.density,
-            s.dt,
-            &s.gravity,
-            a,
-            None,
-            tol,
-            &mut sys,
-            &mut u,
-        );
+        let st = s.viscous_predict(s.dt, a, None, tol, &mut sys, &mut u);
         (u, st)
     }
 

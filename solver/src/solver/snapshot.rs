@@ -94,10 +94,9 @@ impl<const D: usize> Solver<D> {
         self.rheology = Rheology::of(&st.material);
         self.material = st.material.clone();
         self.obs = st.obs;
-        // the budget goes on from the snapshot's sums where this scene keeps one
-        if self.budget.is_some() {
-            self.budget = Some(st.budget.unwrap_or_default());
-        }
+        // the scene fingerprint includes `observe.energy_budget`: a snapshot
+        // restored here keeps a budget exactly when this scene does
+        self.budget = st.budget;
         self.walls_sorted = false;
         self.prepare_neighbors(0.0, None);
         self.rheology_inputs();
