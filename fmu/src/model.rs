@@ -34,6 +34,9 @@ pub const VR_STOPPED: u32 = 13;
 pub const VR_SPREAD_DIAMETER: u32 = 14;
 pub const VR_ESCAPED_PARTICLES: u32 = 15;
 pub const VR_BLOCKED_AT_WALLS: u32 = 16;
+pub const VR_KINETIC_ENERGY: u32 = 17;
+pub const VR_MAX_SPEED: u32 = 18;
+pub const VR_INLET_BLOCKED: u32 = 19;
 
 const fn input(
     name: &'static str,
@@ -224,6 +227,27 @@ pub static VARIABLES: &[Variable] = &[
         None,
         "Particle steps into a wall or a closed gate that the solver turned back since the start; 0 where the wall particles held the concrete on their own",
     ),
+    output(
+        "kinetic_energy",
+        VR_KINETIC_ENERGY,
+        VarType::Real,
+        Some("J"),
+        "Kinetic energy of the concrete, sum of rho V |u|^2 / 2 over its particles (a 2D scene's particles are l0^2 times its out-of-plane width); near 0 once the pour has come to rest",
+    ),
+    output(
+        "max_speed",
+        VR_MAX_SPEED,
+        VarType::Real,
+        Some("m/s"),
+        "Speed of the fastest concrete particle",
+    ),
+    output(
+        "inlet_blocked",
+        VR_INLET_BLOCKED,
+        VarType::Boolean,
+        None,
+        "The formwork is full at the nozzle: at its last try to place a row, every site of the inlet was covered by concrete, so the pour waits (poured_volume stops growing while pour_rate > 0, and the volume asked for meanwhile is not poured later); false again once a row fits or pour_rate is 0",
+    ),
 ];
 
 static UNITS: &[UnitDef] = &[
@@ -244,6 +268,12 @@ static UNITS: &[UnitDef] = &[
         kg: 0,
         m: 3,
         s: -1,
+    },
+    UnitDef {
+        name: "J",
+        kg: 1,
+        m: 2,
+        s: -2,
     },
     UnitDef {
         name: "m/s",
@@ -476,6 +506,8 @@ impl Model for ConcreteMps {
             VR_POURED_VOLUME => o.poured_volume_m3,
             VR_UNYIELDED_FRACTION => o.unyielded_fraction,
             VR_FRONT_VELOCITY => o.front_velocity_m_s,
+            VR_KINETIC_ENERGY => o.kinetic_energy_j,
+            VR_MAX_SPEED => o.max_speed_m_s,
             VR_SPREAD_DIAMETER => self
                 .running
                 .as_ref()
@@ -503,6 +535,7 @@ impl Model for ConcreteMps {
     fn get_boolean(&self, var: &Variable) -> Result<bool, String> {
         match var.vr {
             VR_STOPPED => Ok(self.observables().stopped),
+            VR_INLET_BLOCKED => Ok(self.observables().inlet_blocked),
             _ => Err(format!("no Boolean value for `{}`", var.name)),
         }
     }

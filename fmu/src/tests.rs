@@ -77,6 +77,9 @@ fn variable_table_is_consistent() {
         ("stopped", Causality::Output),
         ("escaped_particles", Causality::Output),
         ("blocked_at_walls", Causality::Output),
+        ("kinetic_energy", Causality::Output),
+        ("max_speed", Causality::Output),
+        ("inlet_blocked", Causality::Output),
     ] {
         let v = VARIABLES.iter().find(|v| v.name == name).expect(name);
         assert_eq!(v.causality, causality, "{name}");
@@ -266,6 +269,13 @@ impl Inst {
         // SAFETY: one value reference and room for one value.
         let s = unsafe { fmi2GetReal(self.0, &vr, 1, &mut v) };
         (s, v)
+    }
+
+    fn get_boolean(&self, vr: u32) -> (Fmi2Status, bool) {
+        let mut v: Fmi2Boolean = 0;
+        // SAFETY: one value reference and room for one value.
+        let s = unsafe { fmi2GetBoolean(self.0, &vr, 1, &mut v) };
+        (s, v != 0)
     }
 
     fn init(&self) -> Fmi2Status {
@@ -539,4 +549,90 @@ fn absurd_lengths_are_refused_without_allocating() {
             Fmi2Status::Error
         );
     }
+}
+
+/// `kinetic_energy`, `max_speed` and `inlet_blocked` are the solver's own
+/// observables: a pour into a small closed formwork (the hard case
+/// `pour-until-full`, at 3 cm) through the C API reads, at every communication
+/// point, the bits of a `Simulation` built and advanced the same way; the inlet
+/// blocks once the formwork is full, and while it is blocked nothing is poured.
+#[test]
+fn energy_speed_and_blocked_inlet_outputs_are_the_solvers() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/scenes/hard/pour-until-full.toml"
+    );
+    let i = Inst::new();
+    let scene_path = CString::new(path).unwrap();
+    let vr = VR_SCENE;
+    // SAFETY: one value reference and one live C string for the call.
+    assert_eq!(
+        unsafe { fmi2SetString(i.0, &vr, 1, &scene_path.as_ptr()) },
+        Fmi2Status::Ok
+    );
+    assert_eq!(i.set_real(VR_POUR_RATE, 0.02), Fmi2Status::Ok);
+    assert_eq!(i.init(), Fmi2Status::Ok);
+
+    let mut scene = concrete_mps::Scene::load(path).unwrap();
+    scene.particle_spacing = 0.03;
+    let m = &mut scene.material;
+    (m.yield_stress, m.plastic_viscosity, m.density, m.beta) = (125.0, 50.0, 2300.0, 0.02);
+    let mut sim = concrete_mps::Simulation::from_scene(&scene).unwrap();
+    sim.set_pour_rate(0.02).unwrap();
+
+    let (mut t, h, rate) = (0.0, 0.05, 0.02);
+    let (mut blocked_points, mut moving_points) = (0, 0);
+    let (mut asked_while_blocked, mut poured_while_blocked) = (0.0, 0.0);
+    let (mut poured_before, mut blocked_before) = (0.0, false);
+    for point in 0..50 {
+        if point == 40 {
+            // the pour stops: the nozzle is no longer waiting
+            assert_eq!(i.set_real(VR_POUR_RATE, 0.0), Fmi2Status::Ok);
+            sim.set_pour_rate(0.0).unwrap();
+        }
+        assert_eq!(i.step(t, h), Fmi2Status::Ok, "step at t = {t}");
+        t += h;
+        sim.advance_to(t).unwrap();
+        let o = sim.observables();
+        let (s1, ke) = i.get_real(VR_KINETIC_ENERGY);
+        let (s2, vmax) = i.get_real(VR_MAX_SPEED);
+        let (s3, blocked) = i.get_boolean(VR_INLET_BLOCKED);
+        let (s4, poured) = i.get_real(VR_POURED_VOLUME);
+        assert!([s1, s2, s3, s4].iter().all(|s| *s == Fmi2Status::Ok));
+        assert_eq!(
+            ke.to_bits(),
+            o.kinetic_energy_j.to_bits(),
+            "kinetic_energy at t = {t}"
+        );
+        assert_eq!(
+            vmax.to_bits(),
+            o.max_speed_m_s.to_bits(),
+            "max_speed at t = {t}"
+        );
+        assert_eq!(blocked, o.inlet_blocked, "inlet_blocked at t = {t}");
+        moving_points += usize::from(ke > 0.0 && vmax > 0.0);
+        if point < 40 && blocked && blocked_before {
+            blocked_points += 1;
+            asked_while_blocked += rate * h;
+            poured_while_blocked += poured - poured_before;
+        }
+        if point >= 40 {
+            assert!(!blocked, "inlet_blocked at t = {t} with pour_rate 0");
+        }
+        (poured_before, blocked_before) = (poured, blocked);
+    }
+    assert!(
+        moving_points == 50,
+        "the concrete stood still at {} points",
+        50 - moving_points
+    );
+    // the formwork (0.15 m x 0.15 m x 0.2 m) is full in about 0.2 s at 0.02 m3/s
+    assert!(
+        blocked_points >= 30,
+        "blocked at only {blocked_points} of the 39 points after the first"
+    );
+    assert!(
+        poured_while_blocked < 0.05 * asked_while_blocked,
+        "{poured_while_blocked} m3 poured while blocked, of {asked_while_blocked} m3 asked"
+    );
 }

@@ -27,7 +27,7 @@ RATE = 2.0e-3  # m3/s, the default scene's pour rate
 INPUTS = {"pour_rate": "m3/s", "yield_stress": "Pa", "plastic_viscosity": "Pa.s"}
 PARAMETERS = {"density", "scene", "particle_spacing", "beta", "mcap_path"}
 OUTPUTS = {"flow_distance", "poured_volume", "unyielded_fraction", "front_velocity", "particle_count", "stopped",
-           "spread_diameter", "escaped_particles", "blocked_at_walls"}
+           "spread_diameter", "escaped_particles", "blocked_at_walls", "kinetic_energy", "max_speed", "inlet_blocked"}
 
 
 @pytest.fixture(scope="session")
@@ -99,6 +99,8 @@ def test_model_description_lists_the_variables(fmu_md, fmu_file, capsys):
     assert v["scene"].type == "String" and v["scene"].start == "channel-pour"
     assert v["particle_count"].type == "Integer" and v["stopped"].type == "Boolean"
     assert v["escaped_particles"].type == "Integer" and v["blocked_at_walls"].type == "Integer"
+    assert v["inlet_blocked"].type == "Boolean"
+    assert v["kinetic_energy"].unit == "J" and v["max_speed"].unit == "m/s"
     assert v["flow_distance"].unit == "m" and v["poured_volume"].unit == "m3"
     units = {u.name for u in fmu_md.unitDefinitions}
     assert {"m", "m3", "m3/s", "m/s", "Pa", "Pa.s", "kg/m3"} <= units
@@ -173,6 +175,35 @@ def test_pour_on_pause_pour_again(fmu_file):
     # nothing is poured during the pause
     assert math.isclose(vol[at(3.0)], vol[at(1.5)], rel_tol=1e-6)
     assert math.isclose(vol[at(1.5)], RATE * 1.5, rel_tol=0.01)
+
+
+def test_a_full_formwork_blocks_the_inlet_and_the_importer_sees_it(fmu_file):
+    # the hard case `pour-until-full`: 0.15 m x 0.15 m x 0.2 m of formwork under a
+    # nozzle pouring 0.02 m3/s, so it is full after about 0.2 s of the 1.5 s run
+    scene = pathlib.Path(__file__).resolve().parents[2] / "examples" / "scenes" / "hard" / "pour-until-full.toml"
+    r = simulate_fmu(
+        fmu_file,
+        stop_time=1.5,
+        output_interval=0.05,
+        start_values=coarse(scene=str(scene), pour_rate=0.02),
+        output=["poured_volume", "inlet_blocked", "kinetic_energy", "max_speed", "particle_count"],
+    )
+    t, vol, blocked = r["time"], r["poured_volume"], r["inlet_blocked"]
+    ke, vmax = r["kinetic_energy"], r["max_speed"]
+    assert not blocked[0] and vol[1] > 0.0
+    assert blocked[-10:].all(), blocked
+    first = int(np.argmax(blocked))
+    assert 0.1 <= t[first] <= 0.5, t[first]
+    # while blocked the pour waits: of the 0.02 m3/s asked, (almost) nothing goes in
+    asked = 0.02 * (t[-1] - t[first])
+    assert vol[-1] - vol[first] < 0.05 * asked, (vol[first], vol[-1], asked)
+    # the formwork holds what was poured: 0.15 x 0.15 x 0.2 m = 4.5e-3 m3 (+ one row at the nozzle)
+    assert 0.7 * 4.5e-3 < vol[-1] < 1.3 * 4.5e-3, vol[-1]
+    # no particle is faster than the fastest: KE <= M vmax^2 / 2 (M: the particles' mass)
+    assert np.all(np.isfinite(ke)) and np.all(ke >= 0.0) and np.all(vmax >= 0.0)
+    mass = 2300.0 * r["particle_count"] * COARSE_SPACING**2 * 0.2
+    assert np.all(ke <= 0.5 * mass * vmax**2 * (1 + 1e-9))
+    assert ke[first - 1] > 0.0 and vmax[first - 1] > 0.0
 
 
 def test_higher_yield_stress_flows_less_far(fmu_file):

@@ -57,10 +57,12 @@ ALLOWED = {
 REAL_INPUTS = {0: "pour_rate", 1: "yield_stress", 2: "plastic_viscosity", 3: "density", 4: "beta", 5: "particle_spacing"}
 REAL_OUTPUTS = {
     8: "flow_distance", 9: "poured_volume", 10: "unyielded_fraction", 11: "front_velocity", 14: "spread_diameter",
+    17: "kinetic_energy", 18: "max_speed",
 }
 VR_SCENE, VR_MCAP, VR_COUNT, VR_STOPPED = 6, 7, 12, 13
 INTEGER_OUTPUTS = {VR_COUNT: "particle_count", 15: "escaped_particles", 16: "blocked_at_walls"}
-BAD_VRS = [17, 99, 1000, 2**31 - 1, 2**32 - 1]
+BOOLEAN_OUTPUTS = {VR_STOPPED: "stopped", 19: "inlet_blocked"}
+BAD_VRS = [20, 99, 1000, 2**31 - 1, 2**32 - 1]
 
 NASTY_REALS = [
     float("nan"), float("inf"), float("-inf"), -1.0, -0.0, 0.0, 1e308, -1e308, 5e-324, 1e-300, 1e300,
@@ -193,7 +195,7 @@ def child(unzipdir, seed, length, tmpdir):
             vrs = [rng.choice(BAD_VRS + [0])] if bad else list(INTEGER_OUTPUTS)
             fn = inst.s.fmu.getInteger
         elif which == "boolean":
-            vrs = [rng.choice(BAD_VRS + [0])] if bad else [VR_STOPPED]
+            vrs = [rng.choice(BAD_VRS + [0])] if bad else list(BOOLEAN_OUTPUTS)
             fn = inst.s.fmu.getBoolean
         else:
             vrs = [rng.choice(BAD_VRS + [0])] if bad else [VR_SCENE, VR_MCAP]
@@ -224,7 +226,7 @@ def child(unzipdir, seed, length, tmpdir):
             if kind is not False and st == 0:
                 problems.append(f"setInteger({vr}) accepted (the FMU has no Integer input)")
         else:
-            vr = rng.choice([VR_STOPPED, 0] + BAD_VRS)
+            vr = rng.choice(list(BOOLEAN_OUTPUTS) + [0] + BAD_VRS)
             st, _, texts = call(inst, "setBoolean", inst.s.fmu.setBoolean, [vr], [True])
             if kind is not False and st == 0:
                 problems.append(f"setBoolean({vr}) accepted (the FMU has no Boolean input)")
@@ -437,8 +439,8 @@ def test_value_reference_table_matches_the_model_description(unzipdir):
 
     md = read_model_description(os.path.join(unzipdir, "modelDescription.xml"))
     by_vr = {v.valueReference: v.name for v in md.modelVariables}
-    expected = {**REAL_INPUTS, **REAL_OUTPUTS, **INTEGER_OUTPUTS, VR_SCENE: "scene", VR_MCAP: "mcap_path",
-                VR_STOPPED: "stopped"}
+    expected = {**REAL_INPUTS, **REAL_OUTPUTS, **INTEGER_OUTPUTS, **BOOLEAN_OUTPUTS, VR_SCENE: "scene",
+                VR_MCAP: "mcap_path"}
     assert by_vr == expected
     assert not set(BAD_VRS) & set(by_vr)
 

@@ -12,7 +12,7 @@ use crate::{EnergyBudget, Observables, ParticleState, Simulation};
 #[derive(Debug, Clone, Copy)]
 pub struct SeriesRow(pub Observables, pub Option<EnergyBudget>);
 
-pub const SERIES_HEADER: &str = "time_s,flow_distance_m,front_position_m,front_velocity_m_s,unyielded_fraction,kinetic_energy_j,max_speed_m_s,dt_s,ppe_iterations,viscosity_iterations,particle_count,escaped_particles,poured_volume_m3,sleeping_particles,blocked_wall_crossings";
+pub const SERIES_HEADER: &str = "time_s,flow_distance_m,front_position_m,front_velocity_m_s,unyielded_fraction,kinetic_energy_j,max_speed_m_s,dt_s,ppe_iterations,viscosity_iterations,particle_count,escaped_particles,poured_volume_m3,sleeping_particles,blocked_wall_crossings,inlet_blocked";
 
 impl SeriesRow {
     /// The row of `sim` now.
@@ -43,7 +43,7 @@ impl SeriesRow {
     fn observables_csv(&self) -> String {
         let o = &self.0;
         format!(
-            "{:.6},{:.6},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.3e},{},{},{},{},{:.6e},{},{}",
+            "{:.6},{:.6},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.3e},{},{},{},{},{:.6e},{},{},{}",
             o.time_s,
             o.flow_distance_m,
             o.front_position_m,
@@ -58,7 +58,8 @@ impl SeriesRow {
             o.escaped_particles,
             o.poured_volume_m3,
             o.sleeping_particles,
-            o.blocked_wall_crossings
+            o.blocked_wall_crossings,
+            u8::from(o.inlet_blocked)
         )
     }
 }
@@ -91,6 +92,11 @@ pub struct Summary {
     pub poured_volume_m3: f64,
     /// Particles asleep at the end (`solver.sleep_speed`; 0 when off).
     pub sleeping_particles: usize,
+    /// The formwork is full at the nozzle at the end: the inlet's last try to
+    /// place a row found every site covered, so the pour waits (false without an inlet).
+    pub inlet_blocked: bool,
+    /// When the inlet first found every site covered (s; null if never).
+    pub inlet_first_blocked_s: Option<f64>,
     pub wall_time_s: f64,
     pub particle_steps_per_s: f64,
     /// Arrival times at `observe.arrival_distances`, keyed `t<cm>_s` (t20_s, t40_s for lflow).

@@ -121,6 +121,7 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
     let mut failure = None;
     let mut particle_steps = 0.0;
     let mut spread = crate::spread::SpreadArrivals::new(&scene.observe.spread_arrival_diameters);
+    let mut first_blocked = None;
     while sim.time() < end - 1e-12 {
         let n_all = (sim.observables().particle_count + sim.wall_particle_count()) as f64;
         if let Err(e) = sim.step() {
@@ -133,6 +134,9 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
             break;
         }
         let o = sim.observables();
+        if o.inlet_blocked && first_blocked.is_none() {
+            first_blocked = Some(o.time_s);
+        }
         if o.time_s >= next_row - 1e-12 {
             series.push(SeriesRow::of(&sim));
             next_row += SERIES_DT;
@@ -208,6 +212,8 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         initial_particles: initial,
         poured_volume_m3: last.poured_volume_m3,
         sleeping_particles: last.sleeping_particles,
+        inlet_blocked: last.inlet_blocked,
+        inlet_first_blocked_s: first_blocked,
         wall_time_s: wall,
         particle_steps_per_s: if wall > 0.0 {
             particle_steps / wall
@@ -367,6 +373,16 @@ pub fn report(o: &RunOutcome) {
     }
     println!("escaped          {}", s.escaped_particles);
     println!("blocked at walls {}", s.blocked_wall_crossings);
+    if let Some(t) = s.inlet_first_blocked_s {
+        let now = if s.inlet_blocked {
+            "still"
+        } else {
+            "no longer"
+        };
+        println!(
+            "inlet            formwork full at the nozzle from {t:.3} s ({now} blocked at the end)"
+        );
+    }
     println!("outputs          {}", o.out_dir.display());
 }
 
@@ -375,12 +391,17 @@ mod tests {
     use super::*;
 
     fn short_run(dir: &Path, energy_budget: bool) -> RunOutcome {
+        let overrides = Overrides {
+            end_time: Some(0.03),
+            ..Default::default()
+        };
+        run_scene(dir, "dam-break", overrides, energy_budget)
+    }
+
+    fn run_scene(dir: &Path, scene: &str, overrides: Overrides, energy_budget: bool) -> RunOutcome {
         let args = RunArgs {
-            scene: "dam-break".into(),
-            overrides: Overrides {
-                end_time: Some(0.03),
-                ..Default::default()
-            },
+            scene: scene.into(),
+            overrides,
             out: Some(dir.to_path_buf()),
             quiet: true,
             no_plots: true,
@@ -427,5 +448,81 @@ mod tests {
             }
         }
         let _ = std::fs::remove_dir_all(&base);
+    }
+
+    /// A pour into a full formwork says so: series.csv's `inlet_blocked` turns
+    /// to 1 once the nozzle is covered and the particle count stops growing,
+    /// and summary.json gives the time it first blocked.
+    #[test]
+    fn a_full_formwork_is_reported_in_series_and_summary() {
+        let dir = std::env::temp_dir().join(format!("cmps-full-{}", std::process::id()));
+        let scene = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../examples/scenes/hard/pour-until-full.toml"
+        );
+        let overrides = Overrides {
+            end_time: Some(0.6),
+            spacing: Some(0.03),
+            ..Default::default()
+        };
+        let outcome = run_scene(&dir, scene, overrides, false);
+        let csv = std::fs::read_to_string(dir.join("series.csv")).unwrap();
+        let mut lines = csv.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let (kt, kb, kn) = (col("time_s"), col("inlet_blocked"), col("particle_count"));
+        let rows: Vec<(f64, u8, usize)> = lines
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (
+                    f[kt].parse().unwrap(),
+                    f[kb].parse().unwrap(),
+                    f[kn].parse().unwrap(),
+                )
+            })
+            .collect();
+        assert_eq!(rows[0].1, 0);
+        let first = rows
+            .iter()
+            .position(|r| r.1 == 1)
+            .expect("the inlet never blocked");
+        // 0.15 m x 0.15 m x 0.2 m at 0.02 m3/s: full after about 0.2 s
+        assert!(
+            (0.1..0.5).contains(&rows[first].0),
+            "blocked at {} s",
+            rows[first].0
+        );
+        // while the fill settles a row may still fit; 0.15 s on, the nozzle stays covered
+        let settled: Vec<_> = rows
+            .iter()
+            .filter(|r| r.0 >= rows[first].0 + 0.15)
+            .collect();
+        assert!(settled.len() > 20);
+        assert!(
+            settled.iter().all(|r| r.1 == 1),
+            "the full formwork unblocked"
+        );
+        let n_full = rows.last().unwrap().2;
+        assert!(
+            settled.iter().all(|r| r.2 == n_full),
+            "particles placed into a full formwork"
+        );
+        let s = &outcome.summary;
+        assert!(s.inlet_blocked);
+        let t = s.inlet_first_blocked_s.expect("no first block time");
+        assert!(
+            (t - rows[first].0).abs() < 0.011,
+            "first block {t} s, first row {}",
+            rows[first].0
+        );
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(json["inlet_blocked"], serde_json::Value::Bool(true));
+        assert_eq!(json["inlet_first_blocked_s"].as_f64(), Some(t));
+        // without an inlet: never blocked
+        let other = short_run(&dir.join("dam"), false);
+        assert!(!other.summary.inlet_blocked && other.summary.inlet_first_blocked_s.is_none());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
