@@ -284,6 +284,8 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     .map(|(k, v)| (k.to_string(), v))
     .collect();
     let mut stats = Stats::default();
+    // the inlet's state at the last frame (its changes are logged)
+    let mut inlet_blocked = false;
     let mut next_wall = Instant::now();
     let mut result = Ok(());
     let end = args.duration;
@@ -368,6 +370,19 @@ pub fn run(args: RunArgs) -> Result<(), String> {
                 break;
             }
         }
+        let blocked = sim.observables().inlet_blocked;
+        if blocked != inlet_blocked {
+            eprintln!(
+                "concrete-mps-node: at t = {:.3} s {}",
+                offset_s + sim.time(),
+                if blocked {
+                    "the formwork is full at the nozzle: the pour waits (/concrete/inlet_blocked true)"
+                } else {
+                    "the inlet places concrete again (/concrete/inlet_blocked false)"
+                }
+            );
+            inlet_blocked = blocked;
+        }
         let t1 = Instant::now();
         let frame = match encoder.encode_frame(&sim, stamp(&sim, offset_s)) {
             Ok(f) => f,
@@ -377,11 +392,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
             }
         };
         let t2 = Instant::now();
-        for (t, bytes) in [
-            (Topic::Particles, &frame.particles),
-            (Topic::FlowDistance, &frame.flow_distance),
-            (Topic::Clock, &frame.clock),
-        ] {
+        for (t, bytes) in frame.messages() {
             if let Err(e) = pubs.publish(t, bytes) {
                 eprintln!("concrete-mps-node: publish {}: {e}", t.name());
             }
@@ -451,7 +462,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
     let n = stats.frames.max(1) as f64;
     let end = sim.observables();
     println!(
-        "{{\"frames\":{},\"late_frames\":{},\"sim_time_s\":{:.6},\"max_points\":{},\"flow_distance_m\":{:.6},\"escaped_particles\":{},\"blocked_at_walls\":{},\"sim_ms_mean\":{:.3},\"encode_ms_mean\":{:.3},\"publish_ms_mean\":{:.3},\"publish_ms_max\":{:.3},\"record_ms_mean\":{:.3}}}",
+        "{{\"frames\":{},\"late_frames\":{},\"sim_time_s\":{:.6},\"max_points\":{},\"flow_distance_m\":{:.6},\"escaped_particles\":{},\"blocked_at_walls\":{},\"inlet_blocked\":{},\"sim_ms_mean\":{:.3},\"encode_ms_mean\":{:.3},\"publish_ms_mean\":{:.3},\"publish_ms_max\":{:.3},\"record_ms_mean\":{:.3}}}",
         stats.frames,
         stats.late_frames,
         offset_s + sim.time(),
@@ -459,6 +470,7 @@ pub fn run(args: RunArgs) -> Result<(), String> {
         end.flow_distance_m,
         end.escaped_particles,
         end.blocked_wall_crossings,
+        end.inlet_blocked,
         1e3 * stats.sim_s / n,
         1e3 * stats.encode_s / n,
         1e3 * stats.publish_s / n,

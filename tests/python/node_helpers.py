@@ -113,11 +113,16 @@ class Peer:
         q_data = Qos(rel, keep, Policy.Durability.Volatile, xcdr1)
         q_latched = Qos(rel, Policy.History.KeepLast(1), Policy.Durability.TransientLocal, xcdr1)
         q_clock = Qos(Policy.Reliability.BestEffort, keep, Policy.Durability.Volatile, xcdr1)
+        q_state = Qos(rel, keep, Policy.Durability.TransientLocal, xcdr1)
+        import node_msgs
+
         self.readers = {
             "/concrete/particles": DataReader(self.dp, Topic(self.dp, "rt/concrete/particles", PointCloud2), qos=q_data),
             "/concrete/flow_distance": DataReader(self.dp, Topic(self.dp, "rt/concrete/flow_distance", Float64), qos=q_data),
             "/concrete/walls": DataReader(self.dp, Topic(self.dp, "rt/concrete/walls", PointCloud2), qos=q_latched),
             "/clock": DataReader(self.dp, Topic(self.dp, "rt/clock", Clock), qos=q_clock),
+            "/concrete/inlet_blocked": DataReader(
+                self.dp, Topic(self.dp, "rt/concrete/inlet_blocked", node_msgs.Bool), qos=q_state),
         }
         self._pour_writer = None
         self._writer_args = (DataWriter, Topic, Qos(rel, Policy.History.KeepLast(10), Policy.Durability.Volatile, xcdr1))
@@ -252,6 +257,7 @@ def scenario_particles(a) -> dict:
         "walls": [cloud_summary(s) for _, _, s in peer.received["/concrete/walls"]],
         "flow": [s.data for _, _, s in peer.received["/concrete/flow_distance"]],
         "clock": [s.clock.sec * 1_000_000_000 + s.clock.nanosec for _, _, s in peer.received["/clock"]],
+        "inlet_blocked": [bool(s.data) for _, _, s in peer.received["/concrete/inlet_blocked"]],
     }
     return res
 
@@ -323,6 +329,7 @@ def scenario_replay(a) -> dict:
         "walls": [cloud_summary(s) for _, _, s in peer.received["/concrete/walls"]],
         "flow": [s.data for _, _, s in peer.received["/concrete/flow_distance"]],
         "clock": [s.clock.sec * 1_000_000_000 + s.clock.nanosec for _, _, s in peer.received["/clock"]],
+        "inlet_blocked": [bool(s.data) for _, _, s in peer.received["/concrete/inlet_blocked"]],
     }
 
 

@@ -45,6 +45,11 @@ class Float64(IdlStruct, typename="std_msgs::msg::dds_::Float64_"):
 
 
 @dataclass
+class Bool(IdlStruct, typename="std_msgs::msg::dds_::Bool_"):
+    data: bool
+
+
+@dataclass
 class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
     clock: Time
 

@@ -567,6 +567,7 @@ def test_mcap_path_is_checked(fmu_slave, tmp_path):
     assert counts.get("/concrete/walls") == 1
     assert counts.get("/concrete/particles", 0) >= 10
     assert counts["/concrete/particles"] == counts["/concrete/flow_distance"] == counts["/clock"]
+    assert counts["/concrete/inlet_blocked"] == counts["/clock"]
 
 
 def test_escaped_particles_and_particle_count_add_up_to_what_was_placed(fmu_slave, tmp_path):

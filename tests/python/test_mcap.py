@@ -15,6 +15,7 @@ TOPICS = {
     "/concrete/flow_distance": "std_msgs/msg/Float64",
     "/concrete/walls": "sensor_msgs/msg/PointCloud2",
     "/clock": "rosgraph_msgs/msg/Clock",
+    "/concrete/inlet_blocked": "std_msgs/msg/Bool",
 }
 
 
@@ -40,6 +41,7 @@ def check_mcap(path: Path, frames: int) -> list:
         last = {}
         last_any = -1
         particles = []
+        blocked = []
         for schema, channel, message, decoded in reader.iter_decoded_messages():
             counts[channel.topic] += 1
             assert message.log_time >= last_any, "log times never go back"
@@ -59,8 +61,11 @@ def check_mcap(path: Path, frames: int) -> list:
                 particles.append((message.log_time, decoded.width, hashlib.sha256(bytes(decoded.data)).hexdigest()))
             if channel.topic == "/clock":
                 assert decoded.clock.sec * 1_000_000_000 + decoded.clock.nanosec == message.log_time
+            if channel.topic == "/concrete/inlet_blocked":
+                assert decoded.data in (True, False)
+                blocked.append(decoded.data)
         expected = {"/concrete/particles": frames, "/concrete/flow_distance": frames, "/clock": frames,
-                    "/concrete/walls": 1}
+                    "/concrete/inlet_blocked": frames, "/concrete/walls": 1}
         assert dict(counts) == expected
         assert summary.statistics.message_count == sum(expected.values())
 
@@ -79,6 +84,8 @@ def check_mcap(path: Path, frames: int) -> list:
                 assert msg.point_step == 29 and len(msg.data) == 29 * msg.width
             if conn.topic == "/concrete/flow_distance":
                 assert msg.data >= 0.0
+            if conn.topic == "/concrete/inlet_blocked":
+                assert msg.data == blocked[n[conn.topic] - 1]
         assert dict(n) == expected
     return particles
 
@@ -168,7 +175,8 @@ def test_node_run_mcap_and_replay(tmp_path):
     assert len(p["walls"]) == 1 and len(p["flow"]) >= 18 and len(p["clock"]) >= 18
     assert p["flow"] == r["flow"][len(r["flow"]) - len(p["flow"]):] or r["flow"] == p["flow"][len(p["flow"]) - len(r["flow"]):]
     assert p["clock"] == [t for t, _, _ in parts][len(parts) - len(p["clock"]):]
-    assert '"published":61' in p["node_stdout"]
+    assert '"published":81' in p["node_stdout"]
+    assert p["inlet_blocked"] == r["inlet_blocked"][len(r["inlet_blocked"]) - len(p["inlet_blocked"]):]
 
 
 def test_killed_node_leaves_completed_chunks_readable(tmp_path):

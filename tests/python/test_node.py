@@ -52,13 +52,35 @@ def test_particles_reach_a_cyclone_subscriber(tmp_path):
     assert len(r["flow"]) == 6 and all(math.isfinite(v) and v >= 0 for v in r["flow"])
     assert r["flow"] == sorted(r["flow"]), "flow distance never decreases"
     assert r["clock"] == [c["stamp_ns"] for c in clouds]
+    assert r["inlet_blocked"] == [False] * 6, "a tank has no inlet to block"
     # the run's summary line (stdout) says what was lost: nothing, in this tank
     summary = json.loads(r["node_stdout"].strip().splitlines()[-1])
     assert summary["escaped_particles"] == 0 and summary["blocked_at_walls"] == 0, summary
+    assert summary["inlet_blocked"] is False
     assert summary["frames"] == 6
     lat = [c["latency_ms"] for c in clouds]
     print(f"publish->receive latency over loopback: median {statistics.median(lat):.2f} ms, max {max(lat):.2f} ms "
           f"({n} points)")
+
+
+def test_a_full_formwork_is_published_on_inlet_blocked(tmp_path):
+    # the hard case pour-until-full at 3 cm: 0.15 m x 0.15 m of formwork under a
+    # nozzle pouring 0.02 m3/s is full after about 0.2 s of the 0.8 s run
+    text = (h.ROOT / "examples" / "scenes" / "hard" / "pour-until-full.toml").read_text()
+    scene = tmp_path / "pour-until-full.toml"
+    scene.write_text(text.replace("particle_spacing = 0.0125", "particle_spacing = 0.03"))
+    r = h.in_netns("particles", ["--scene", str(scene), "--duration", "0.8", "--rate", "10",
+                                 "--log", str(tmp_path / "node.log")])
+    assert r["rc"] == 0, r["node_stderr"]
+    blocked = r["inlet_blocked"]
+    counts = [c["width"] for c in r["particles"]]
+    # 8 frames; a reader that matches late may miss the first (as the replay test allows)
+    assert 6 <= len(blocked) <= 8 and 6 <= len(counts) <= 8, (blocked, counts)
+    assert blocked[-4:] == [True] * 4, blocked
+    assert len(set(counts[-4:])) == 1, ("concrete placed into the full formwork", counts)
+    assert "the formwork is full at the nozzle: the pour waits" in r["node_stderr"], r["node_stderr"]
+    summary = json.loads(r["node_stdout"].strip().splitlines()[-1])
+    assert summary["inlet_blocked"] is True, summary
 
 
 def test_pour_rate_topic_drives_the_inflow(tmp_path):

@@ -8,6 +8,7 @@
 //! |---|---|---|
 //! | `/concrete/particles` | `sensor_msgs/msg/PointCloud2` | every frame: one point per concrete particle, `x y z vx vy vz pressure` FLOAT32 + `unyielded` UINT8 (29 bytes, packed, little endian, height 1, dense) |
 //! | `/concrete/flow_distance` | `std_msgs/msg/Float64` | every frame (m) |
+//! | `/concrete/inlet_blocked` | `std_msgs/msg/Bool` | every frame: the formwork is full at the nozzle and the pour waits (false without an inlet); latched (transient-local) in the node |
 //! | `/clock` | `rosgraph_msgs/msg/Clock` | every frame (simulated time) |
 //! | `/concrete/walls` | `sensor_msgs/msg/PointCloud2` | once (`x y z`, wall and dummy particles); latched (transient-local) in the node |
 //!
@@ -55,7 +56,7 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 use crate::simulation::{ParticleState, Simulation};
-use msgs::{encode_cdr, secs_to_nanos, Clock, Float64, PointCloud2, RosMessage, Time};
+use msgs::{encode_cdr, secs_to_nanos, Bool, Clock, Float64, PointCloud2, RosMessage, Time};
 
 /// What went wrong while encoding or recording.
 #[derive(Debug, Error)]
@@ -81,14 +82,19 @@ pub enum Topic {
     FlowDistance,
     Walls,
     Clock,
+    InletBlocked,
 }
 
+/// Number of topics (channels) of a recording.
+const TOPICS: usize = 5;
+
 impl Topic {
-    pub const ALL: [Topic; 4] = [
+    pub const ALL: [Topic; TOPICS] = [
         Topic::Particles,
         Topic::FlowDistance,
         Topic::Walls,
         Topic::Clock,
+        Topic::InletBlocked,
     ];
 
     /// ROS 2 topic name.
@@ -98,6 +104,7 @@ impl Topic {
             Topic::FlowDistance => "/concrete/flow_distance",
             Topic::Walls => "/concrete/walls",
             Topic::Clock => "/clock",
+            Topic::InletBlocked => "/concrete/inlet_blocked",
         }
     }
 
@@ -107,6 +114,7 @@ impl Topic {
             Topic::Particles | Topic::Walls => PointCloud2::TYPE_NAME,
             Topic::FlowDistance => Float64::TYPE_NAME,
             Topic::Clock => Clock::TYPE_NAME,
+            Topic::InletBlocked => Bool::TYPE_NAME,
         }
     }
 
@@ -116,12 +124,14 @@ impl Topic {
             Topic::Particles | Topic::Walls => PointCloud2::schema_text(),
             Topic::FlowDistance => Float64::schema_text(),
             Topic::Clock => Clock::schema_text(),
+            Topic::InletBlocked => Bool::schema_text(),
         }
     }
 
-    /// Latched (transient-local durability): only the walls.
+    /// Latched (transient-local durability): the walls, and the inlet's
+    /// state (a late subscriber learns at once whether the pour waits).
     pub fn latched(self) -> bool {
-        matches!(self, Topic::Walls)
+        matches!(self, Topic::Walls | Topic::InletBlocked)
     }
 
     /// Reliable delivery (all but `/clock`, which is best effort like rclcpp's clock QoS).
@@ -134,7 +144,7 @@ impl Topic {
         match self {
             Topic::Particles => 2,
             Topic::FlowDistance => 10,
-            Topic::Walls | Topic::Clock => 1,
+            Topic::Walls | Topic::Clock | Topic::InletBlocked => 1,
         }
     }
 
@@ -170,8 +180,22 @@ pub struct EncodedFrame {
     pub flow_distance: Vec<u8>,
     /// `/clock`.
     pub clock: Vec<u8>,
+    /// `/concrete/inlet_blocked`.
+    pub inlet_blocked: Vec<u8>,
     /// Points in the cloud.
     pub particle_count: usize,
+}
+
+impl EncodedFrame {
+    /// The frame's messages by topic, in the order they are published and recorded.
+    pub fn messages(&self) -> [(Topic, &[u8]); 4] {
+        [
+            (Topic::Particles, &self.particles),
+            (Topic::FlowDistance, &self.flow_distance),
+            (Topic::InletBlocked, &self.inlet_blocked),
+            (Topic::Clock, &self.clock),
+        ]
+    }
 }
 
 /// Encodes frames of a simulation into the messages of a recording.
@@ -198,7 +222,7 @@ impl FrameEncoder {
         self.frame_id = frame_id.to_string();
     }
 
-    /// The particles, flow distance and clock of `sim` now, stamped `time_ns`
+    /// The particles, flow distance, inlet state and clock of `sim` now, stamped `time_ns`
     /// (normally [`sim_time_ns`] of `sim`).
     pub fn encode_frame(
         &mut self,
@@ -209,14 +233,18 @@ impl FrameEncoder {
         sim.fill_fluid_particles_without_shear_rates(&mut self.buf);
         let stamp = Time::from_nanos(time_ns);
         let cloud = PointCloud2::from_particles(&self.buf, &self.frame_id, stamp);
+        let o = sim.observables();
         let flow = Float64 {
-            data: sim.observables().flow_distance_m,
+            data: o.flow_distance_m,
         };
         Ok(EncodedFrame {
             time_ns,
             particles: encode_cdr(&cloud)?,
             flow_distance: encode_cdr(&flow)?,
             clock: encode_cdr(&Clock { clock: stamp })?,
+            inlet_blocked: encode_cdr(&Bool {
+                data: o.inlet_blocked,
+            })?,
             particle_count: self.buf.len(),
         })
     }
@@ -271,8 +299,8 @@ pub struct RecordSummary {
 /// stderr); call [`Recorder::finish`] to see them.
 pub struct Recorder {
     writer: Option<mcap::Writer<File>>,
-    channels: [u16; 4],
-    sequence: [u32; 4],
+    channels: [u16; TOPICS],
+    sequence: [u32; TOPICS],
     encoder: FrameEncoder,
     path: PathBuf,
     walls_written: bool,
@@ -338,7 +366,7 @@ impl Recorder {
             .disable_seeking(true)
             .create(file)
             .map_err(mcap_io_err)?;
-        let mut channels = [0u16; 4];
+        let mut channels = [0u16; TOPICS];
         let mut schema_ids: BTreeMap<&'static str, u16> = BTreeMap::new();
         for t in Topic::ALL {
             let sid = match schema_ids.get(t.type_name()) {
@@ -360,7 +388,7 @@ impl Recorder {
         Ok(Recorder {
             writer: Some(writer),
             channels,
-            sequence: [0; 4],
+            sequence: [0; TOPICS],
             encoder: FrameEncoder::new(frame_id),
             path: path.to_path_buf(),
             walls_written: false,
@@ -384,8 +412,9 @@ impl Recorder {
         self.write_message(Topic::Walls, t, &bytes)
     }
 
-    /// `/concrete/particles`, `/concrete/flow_distance` and `/clock` at the
-    /// simulated time (preceded by the walls if none were written yet).
+    /// `/concrete/particles`, `/concrete/flow_distance`, `/concrete/inlet_blocked`
+    /// and `/clock` at the simulated time (preceded by the walls if none were
+    /// written yet).
     pub fn write_frame(&mut self, sim: &Simulation) -> Result<(), RecordError> {
         if !self.walls_written {
             self.write_walls(sim)?;
@@ -397,9 +426,10 @@ impl Recorder {
 
     /// A frame encoded by a [`FrameEncoder`] (the bytes a node also published).
     pub fn write_encoded_frame(&mut self, frame: &EncodedFrame) -> Result<(), RecordError> {
-        self.write_message(Topic::Particles, frame.time_ns, &frame.particles)?;
-        self.write_message(Topic::FlowDistance, frame.time_ns, &frame.flow_distance)?;
-        self.write_message(Topic::Clock, frame.time_ns, &frame.clock)
+        for (topic, bytes) in frame.messages() {
+            self.write_message(topic, frame.time_ns, bytes)?;
+        }
+        Ok(())
     }
 
     /// One serialized message (encapsulation header + CDR body) on `topic`,
@@ -499,8 +529,9 @@ mod tests {
             rec.write_frame(&sim).unwrap();
         }
         let s = rec.finish().unwrap();
-        assert_eq!(s.message_count, 10);
+        assert_eq!(s.message_count, 13);
         assert_eq!(s.counts["/concrete/particles"], 3);
+        assert_eq!(s.counts["/concrete/inlet_blocked"], 3);
         assert_eq!(s.counts["/concrete/walls"], 1);
 
         let bytes = std::fs::read(&path).unwrap();
@@ -519,11 +550,16 @@ mod tests {
                 assert_eq!(c.data.len(), 29 * c.width as usize);
                 assert_eq!(c.header.stamp.as_nanos(), m.log_time);
             }
+            if m.channel.topic == "/concrete/inlet_blocked" {
+                assert_eq!(schema.name, "std_msgs/msg/Bool");
+                // the channel pour has just begun: its nozzle is free
+                assert!(!msgs::decode_cdr::<msgs::Bool>(&m.data).unwrap().data);
+            }
             n += 1;
         }
-        assert_eq!(n, 10);
+        assert_eq!(n, 13);
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
-        assert_eq!(summary.stats.unwrap().message_count, 10);
+        assert_eq!(summary.stats.unwrap().message_count, 13);
         std::fs::remove_dir_all(&dir).ok();
     }
 
@@ -542,7 +578,7 @@ mod tests {
         let bytes = std::fs::read(&path).unwrap();
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
         let stats = summary.stats.unwrap();
-        assert_eq!(stats.message_count, 7);
+        assert_eq!(stats.message_count, 9);
         let walls = summary
             .channels
             .values()

@@ -223,6 +223,12 @@ pub struct Float64 {
     pub data: f64,
 }
 
+/// `std_msgs/msg/Bool`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Bool {
+    pub data: bool,
+}
+
 /// `rosgraph_msgs/msg/Clock`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct Clock {
@@ -258,6 +264,12 @@ impl RosMessage for Float64 {
     const TYPE_NAME: &'static str = "std_msgs/msg/Float64";
     fn schema_text() -> String {
         schema::FLOAT64.to_string()
+    }
+}
+impl RosMessage for Bool {
+    const TYPE_NAME: &'static str = "std_msgs/msg/Bool";
+    fn schema_text() -> String {
+        schema::BOOL.to_string()
     }
 }
 impl RosMessage for Clock {
@@ -390,6 +402,15 @@ mod tests {
         assert_eq!(b, vec![0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0xf8, 0x3f]);
         let d: Float64 = decode_cdr(&b).unwrap();
         assert_eq!(d.data, 1.5);
+    }
+
+    #[test]
+    fn bool_bytes() {
+        for (v, byte) in [(false, 0u8), (true, 1u8)] {
+            let b = encode_cdr(&Bool { data: v }).unwrap();
+            assert_eq!(b, vec![0, 1, 0, 0, byte]);
+            assert_eq!(decode_cdr::<Bool>(&b).unwrap().data, v);
+        }
     }
 
     #[test]

@@ -44,6 +44,8 @@ bool is_dense\n";
 
 pub const FLOAT64: &str = "float64 data\n";
 
+pub const BOOL: &str = "bool data\n";
+
 pub const CLOCK: &str = "builtin_interfaces/Time clock\n";
 
 /// `main` followed by each `(pkg/Type, text)` dependency.
@@ -65,7 +67,7 @@ pub fn with_dependencies(main: &str, deps: &[(&str, &str)]) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::super::msgs::{Clock, Float64, PointCloud2, RosMessage};
+    use super::super::msgs::{Bool, Clock, Float64, PointCloud2, RosMessage};
     use super::*;
 
     #[test]
@@ -95,6 +97,8 @@ mod tests {
     #[test]
     fn simple_schemas() {
         assert_eq!(Float64::schema_text(), "float64 data\n");
+        assert_eq!(Bool::schema_text(), "bool data\n");
+        assert_eq!(Bool::TYPE_NAME, "std_msgs/msg/Bool");
         assert_eq!(
             Clock::schema_text(),
             format!("builtin_interfaces/Time clock\n{SEPARATOR}\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n")
