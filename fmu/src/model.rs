@@ -624,9 +624,20 @@ impl Model for ConcreteMps {
         let Some(r) = self.running.as_mut() else {
             return StepOutcome::Error("no simulation (not initialized)".into());
         };
+        let was_blocked = r.sim.observables().inlet_blocked;
         match r.sim.advance_to(t) {
             Ok(n) => {
                 log.debug(&format!("advanced to t = {t} s in {n} solver steps"));
+                let o = r.sim.observables();
+                if o.inlet_blocked && !was_blocked {
+                    log.warning(&format!(
+                        "the formwork is full at the nozzle by t = {t} s: the pour waits (inlet_blocked); \
+                         poured_volume is {:.6e} m3 and grows only as rows fit again",
+                        o.poured_volume_m3
+                    ));
+                } else if was_blocked && !o.inlet_blocked {
+                    log.event(&format!("by t = {t} s the inlet places concrete again"));
+                }
                 if let Some(rec) = r.recorder.as_mut() {
                     if let Err(e) = rec.record(&r.sim) {
                         return StepOutcome::Error(format!("recording to `mcap_path` failed: {e}"));

@@ -206,6 +206,19 @@ def test_a_full_formwork_blocks_the_inlet_and_the_importer_sees_it(fmu_file):
     assert ke[first - 1] > 0.0 and vmax[first - 1] > 0.0
 
 
+def test_the_importer_is_warned_when_the_formwork_fills(fmu_slave):
+    scene = pathlib.Path(__file__).resolve().parents[2] / "examples" / "scenes" / "hard" / "pour-until-full.toml"
+    s = fmu_slave()
+    s.init(scene=str(scene), particle_spacing=COARSE_SPACING, pour_rate=0.02)
+    s.advance(1.0, 0.05)
+    assert s.fmu.getBoolean([s.vr["inlet_blocked"]]) == [True]
+    warnings = [m for st, m in s.messages if st == 1]  # fmi2Warning
+    full = [m for m in warnings if "the formwork is full at the nozzle" in m]
+    # once on blocking (a settling fill may free a row and block again), not at every step
+    assert 1 <= len(full) <= 3, warnings
+    assert "poured_volume is" in full[0] and "m3" in full[0], full[0]
+
+
 def test_higher_yield_stress_flows_less_far(fmu_file):
     def flow(yield_stress):
         r = simulate_fmu(fmu_file, stop_time=3.0, output_interval=0.1,
