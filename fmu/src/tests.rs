@@ -555,7 +555,8 @@ fn absurd_lengths_are_refused_without_allocating() {
 /// observables: a pour into a small closed formwork (the hard case
 /// `pour-until-full`, at 3 cm) through the C API reads, at every communication
 /// point, the bits of a `Simulation` built and advanced the same way; the inlet
-/// blocks once the formwork is full, and while it is blocked nothing is poured.
+/// blocks once the formwork is full, and while it is blocked less than 5 % of
+/// what the pour rate asks for goes in (rows that fit while the fill settles).
 #[test]
 fn energy_speed_and_blocked_inlet_outputs_are_the_solvers() {
     let path = concat!(
