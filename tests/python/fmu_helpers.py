@@ -93,11 +93,15 @@ class Slave:
             self.step(h)
 
     def outputs(self):
-        """Every output, as a tuple (compared bit for bit by the tests)."""
-        reals = ["flow_distance", "poured_volume", "unyielded_fraction", "front_velocity"]
-        r = self.fmu.getReal([self.vr[n] for n in reals])
-        n = self.fmu.getInteger([self.vr[k] for k in ("particle_count", "escaped_particles", "blocked_at_walls")])
-        b = self.fmu.getBoolean([self.vr["stopped"]])
+        """Every output of the model description, as a tuple (compared bit for bit by the tests)."""
+        by_type = {"Real": [], "Integer": [], "Boolean": []}
+        for v in self.md.modelVariables:
+            if v.causality == "output":
+                by_type[v.type].append(v.valueReference)
+        assert sum(map(len, by_type.values())) >= 12, by_type
+        r = self.fmu.getReal(by_type["Real"])
+        n = self.fmu.getInteger(by_type["Integer"])
+        b = self.fmu.getBoolean(by_type["Boolean"])
         return tuple(r) + tuple(n) + tuple(b)
 
     def get(self, name):
