@@ -103,7 +103,7 @@ def test_model_description_lists_the_variables(fmu_md, fmu_file, capsys):
     assert v["kinetic_energy"].unit == "J" and v["max_speed"].unit == "m/s"
     assert v["flow_distance"].unit == "m" and v["poured_volume"].unit == "m3"
     units = {u.name for u in fmu_md.unitDefinitions}
-    assert {"m", "m3", "m3/s", "m/s", "Pa", "Pa.s", "kg/m3"} <= units
+    assert {"m", "m3", "m3/s", "m/s", "Pa", "Pa.s", "kg/m3", "J"} <= units
     outputs = {u.variable.name for u in fmu_md.outputs}
     initial = {u.variable.name for u in fmu_md.initialUnknowns}
     assert outputs == OUTPUTS and initial == OUTPUTS
