@@ -183,7 +183,7 @@ pub static VARIABLES: &[Variable] = &[
         Some("m"),
         "Furthest distance the front of the main body has reached from the inlet wall / opening (never decreases)",
     ),
-    output("poured_volume", VR_POURED_VOLUME, VarType::Real, Some("m3"), "Volume that has passed the inlet"),
+    output("poured_volume", VR_POURED_VOLUME, VarType::Real, Some("m3"), "Volume that has passed the inlet: the particles placed plus the part of a row still in the nozzle (at most one row)"),
     output(
         "unyielded_fraction",
         VR_UNYIELDED_FRACTION,
