@@ -25,9 +25,11 @@
 //! the node's inputs) changes the particle mass and so the energy outside any
 //! step: the sums since the start then differ from the energy's change by it.
 //!
-//! The budget costs ten evaluations of the fluid's energy per step (two sums
-//! over the fluid each). It only reads the state, so a run with it has the
-//! bits of a run without it; off, it costs a test per phase.
+//! The budget costs nine evaluations of the fluid's energy per step (two sums
+//! over the fluid each) and one of the potential energy: at the step's end
+//! the kinetic energy is the observables' own ([`kinetic`] serves both). It
+//! only reads the state, so a run with it has the bits of a run without it;
+//! off, it costs a test per phase.
 
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
@@ -89,6 +91,30 @@ impl PhaseEnergies {
         ]
     }
 
+    /// The phases from values in the order of [`PhaseEnergies::NAMES`]
+    /// (the inverse of [`PhaseEnergies::values`]).
+    pub fn from_values(v: [f64; 9]) -> PhaseEnergies {
+        let [escaped_j, prediction_j, first_guard_j, correction_j, second_guard_j, shift_j, wall_guard_j, sleep_j, inlet_j] =
+            v;
+        PhaseEnergies {
+            escaped_j,
+            prediction_j,
+            first_guard_j,
+            correction_j,
+            second_guard_j,
+            shift_j,
+            wall_guard_j,
+            sleep_j,
+            inlet_j,
+        }
+    }
+
+    /// The phases of a step from the fluid's energy `marks` before the first
+    /// phase and after each (`marks[k + 1] - marks[k]` is phase k).
+    pub fn between(marks: &[f64; 10]) -> PhaseEnergies {
+        PhaseEnergies::from_values(std::array::from_fn(|k| marks[k + 1] - marks[k]))
+    }
+
     /// The step's (or the run's) whole change of mechanical energy (J).
     pub fn total(&self) -> f64 {
         self.values().iter().sum()
@@ -96,15 +122,8 @@ impl PhaseEnergies {
 
     /// Adds every phase of `other` to this one.
     pub fn add(&mut self, other: &PhaseEnergies) {
-        self.escaped_j += other.escaped_j;
-        self.prediction_j += other.prediction_j;
-        self.first_guard_j += other.first_guard_j;
-        self.correction_j += other.correction_j;
-        self.second_guard_j += other.second_guard_j;
-        self.shift_j += other.shift_j;
-        self.wall_guard_j += other.wall_guard_j;
-        self.sleep_j += other.sleep_j;
-        self.inlet_j += other.inlet_j;
+        let (a, b) = (self.values(), other.values());
+        *self = PhaseEnergies::from_values(std::array::from_fn(|k| a[k] + b[k]));
     }
 }
 
@@ -144,19 +163,23 @@ impl EnergyBudget {
     }
 }
 
-/// Kinetic and potential energy `(sum m |u|^2 / 2, -sum m g.x)` of the fluid
-/// particles with velocities `vel` and positions `pos` (the same length).
-/// Fixed-chunk sums, so the figures do not depend on the thread count.
-pub fn mechanical<const D: usize>(
-    mass: f64,
+/// Kinetic energy `sum m |u|^2 / 2` (J) of particles of density `density`
+/// and volume `volume` with velocities `vel`: the observables' kinetic
+/// energy and the budget's. Fixed-chunk sums, so the figures do not depend
+/// on the thread count.
+pub fn kinetic<const D: usize>(density: f64, volume: f64, vel: &[SVector<f64, D>]) -> f64 {
+    0.5 * density * volume * par::sum(vel.len(), |f| vel[f].norm_squared())
+}
+
+/// Potential energy `-sum m g.x` (J; zero at the scene's origin) of particles
+/// of density `density` and volume `volume` at positions `pos`.
+pub fn potential<const D: usize>(
+    density: f64,
+    volume: f64,
     gravity: &SVector<f64, D>,
-    vel: &[SVector<f64, D>],
     pos: &[SVector<f64, D>],
-) -> (f64, f64) {
-    let n = vel.len().min(pos.len());
-    let kinetic = 0.5 * mass * par::sum(n, |f| vel[f].norm_squared());
-    let potential = -mass * par::sum(n, |f| gravity.dot(&pos[f]));
-    (kinetic, potential)
+) -> f64 {
+    -(density * volume) * par::sum(pos.len(), |f| gravity.dot(&pos[f]))
 }
 
 #[cfg(test)]
@@ -169,10 +192,9 @@ mod tests {
         let g = Vector2::new(0.0, -10.0);
         let vel = [Vector2::new(3.0, 4.0), Vector2::new(0.0, -1.0)];
         let pos = [Vector2::new(1.0, 2.0), Vector2::new(-1.0, -0.5)];
-        let (k, p) = mechanical(2.0, &g, &vel, &pos);
-        // 2 (25 + 1) / 2 and 2 * 10 * (2 - 0.5)
-        assert_eq!(k, 26.0);
-        assert_eq!(p, 30.0);
+        // mass 4 x 0.5: 2 (25 + 1) / 2 and 2 * 10 * (2 - 0.5)
+        assert_eq!(kinetic(4.0, 0.5, &vel), 26.0);
+        assert_eq!(potential(4.0, 0.5, &g, &pos), 30.0);
     }
 
     #[test]
@@ -191,9 +213,25 @@ mod tests {
         assert_eq!(a.values(), [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
         assert_eq!(a.total(), 45.0);
         let b = a;
+        assert_eq!(PhaseEnergies::from_values(b.values()), b);
         a.add(&b);
         assert_eq!(a.total(), 90.0);
         assert_eq!(a.shift_j, 12.0);
+        // marks before and after each phase: phase k is the k-th difference
+        let marks = [0.0, 1.0, 3.0, 6.0, 10.0, 15.0, 21.0, 28.0, 36.0, 45.0];
+        assert_eq!(PhaseEnergies::between(&marks), b);
+        // summary.json's keys are the names series.csv uses, in that order
+        let json = serde_json::to_value(b).unwrap();
+        let mut keys: Vec<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        let mut names = PhaseEnergies::NAMES.to_vec();
+        keys.sort_unstable();
+        names.sort_unstable();
+        assert_eq!(keys, names);
         let budget = EnergyBudget {
             potential_energy_j: 1.5,
             since_start: b,

@@ -41,6 +41,9 @@ pub struct Observables {
     pub stop_time_s: Option<f64>,
     /// The inlet could not place new particles (the formwork is full at the nozzle).
     pub inlet_blocked: bool,
+    /// When the inlet was first blocked (s; None if never): a fill may free a
+    /// row and block again, this keeps the first time.
+    pub inlet_first_blocked_s: Option<f64>,
     pub ppe_iterations: usize,
     pub viscosity_iterations: usize,
     /// Whether the last PPE solve met its tolerance.
@@ -60,6 +63,8 @@ pub struct Observer {
     /// The unyielded fraction has been below the stop threshold (the flow started).
     pub flow_started: bool,
     pub stop_time: Option<f64>,
+    /// First time the inlet was blocked (the formwork full at the nozzle).
+    pub inlet_first_blocked: Option<f64>,
     pub tracer_paths: Vec<(f64, Vec<[f64; 3]>)>,
     last_tracer_time: f64,
 }
@@ -130,6 +135,14 @@ impl Observer {
             self.stop_time = Some(t);
         }
         self.stop_time.is_some()
+    }
+
+    /// Folds in the inlet's state at time t; returns when it first blocked.
+    pub fn update_inlet(&mut self, t: f64, blocked: bool) -> Option<f64> {
+        if blocked && self.inlet_first_blocked.is_none() {
+            self.inlet_first_blocked = Some(t);
+        }
+        self.inlet_first_blocked
     }
 
     /// Whether tracer positions are due at time t.
@@ -229,6 +242,16 @@ mod tests {
         assert!(!o.update_stop(1.0, 0.3, 0.9, 0.5));
         assert!(o.update_stop(2.0, 0.95, 0.9, 0.5));
         assert_eq!(o.stop_time, Some(2.0));
+    }
+
+    #[test]
+    fn the_first_block_of_the_inlet_is_kept() {
+        let mut o = Observer::new(0);
+        assert_eq!(o.update_inlet(0.1, false), None);
+        assert_eq!(o.update_inlet(0.2, true), Some(0.2));
+        // a settling fill frees a row, then blocks again
+        assert_eq!(o.update_inlet(0.3, false), Some(0.2));
+        assert_eq!(o.update_inlet(0.4, true), Some(0.2));
     }
 
     #[test]

@@ -65,9 +65,10 @@ pub struct Snapshot {
 }
 
 /// Header of the snapshot format. Version 2 (twenty-second session) carries
-/// the energy budget (`observe.energy_budget`) in the payload; a version 1
-/// payload would not decode, so its header is refused up front.
-const SNAPSHOT_MAGIC: &[u8; 8] = b"CMPSNAP2";
+/// the energy budget (`observe.energy_budget`) in the payload, version 3
+/// (twenty-third) the time the inlet first blocked; an older payload would
+/// not decode, so its header is refused up front.
+const SNAPSHOT_MAGIC: &[u8; 8] = b"CMPSNAP3";
 
 impl Snapshot {
     /// Serialized form (for fmi2SerializeFMUstate and files).

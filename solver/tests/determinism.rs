@@ -37,11 +37,14 @@ fn snapshot_of_another_scene_is_refused() {
     let other = Simulation::from_scene(&Scene::builtin("lflow").unwrap()).unwrap();
     assert!(sim.restore(&other.snapshot()).is_err());
     assert!(concrete_mps::Snapshot::from_bytes(b"garbage").is_err());
-    // a snapshot of the format before the energy budget: refused at its header
-    let mut old = sim.snapshot().to_bytes();
-    old[..8].copy_from_slice(b"CMPSNAP1");
-    let e = concrete_mps::Snapshot::from_bytes(&old).unwrap_err();
-    assert!(e.to_string().contains("this version"), "{e}");
+    // snapshots of the formats before the energy budget (1) and before the
+    // inlet's first block time (2): refused at their header
+    for version in [b"CMPSNAP1", b"CMPSNAP2"] {
+        let mut old = sim.snapshot().to_bytes();
+        old[..8].copy_from_slice(version);
+        let e = concrete_mps::Snapshot::from_bytes(&old).unwrap_err();
+        assert!(e.to_string().contains("this version"), "{e}");
+    }
     let mut junk = sim.snapshot().to_bytes();
     junk.truncate(40);
     assert!(sim

@@ -4,26 +4,21 @@
 //! (water, concrete, a pour); a free fall books gravity's work as
 //! symplectic Euler does it; a snapshot carries the sums on.
 
+mod common;
+
 use concrete_mps::{PhaseEnergies, Scene, Simulation};
 
 /// The fluid's mechanical energy `sum m (|u|^2/2 - g.x)` (J), from the
-/// particles as a user reads them.
+/// particles as a user reads them (the invariant checker's potential energy).
 fn mechanical_energy(sim: &Simulation) -> f64 {
     let s = sim.scene();
     let m = s.material.density * s.particle_volume();
-    sim.fluid_particles()
+    let ps = sim.fluid_particles();
+    let kinetic: f64 = ps
         .iter()
-        .map(|p| {
-            let kinetic = 0.5 * p.velocity.iter().map(|v| v * v).sum::<f64>();
-            let potential = -s
-                .gravity
-                .iter()
-                .enumerate()
-                .map(|(k, g)| g * p.position[k])
-                .sum::<f64>();
-            m * (kinetic + potential)
-        })
-        .sum()
+        .map(|p| 0.5 * m * p.velocity.iter().map(|v| v * v).sum::<f64>())
+        .sum();
+    kinetic + common::potential_energy(sim, &ps)
 }
 
 /// Runs `steps` steps of `scene` with the budget on, checks every step's

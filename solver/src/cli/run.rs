@@ -121,7 +121,6 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
     let mut failure = None;
     let mut particle_steps = 0.0;
     let mut spread = crate::spread::SpreadArrivals::new(&scene.observe.spread_arrival_diameters);
-    let mut first_blocked = None;
     while sim.time() < end - 1e-12 {
         let n_all = (sim.observables().particle_count + sim.wall_particle_count()) as f64;
         if let Err(e) = sim.step() {
@@ -134,9 +133,6 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
             break;
         }
         let o = sim.observables();
-        if o.inlet_blocked && first_blocked.is_none() {
-            first_blocked = Some(o.time_s);
-        }
         if o.time_s >= next_row - 1e-12 {
             series.push(SeriesRow::of(&sim));
             next_row += SERIES_DT;
@@ -213,7 +209,7 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         poured_volume_m3: last.poured_volume_m3,
         sleeping_particles: last.sleeping_particles,
         inlet_blocked: last.inlet_blocked,
-        inlet_first_blocked_s: first_blocked,
+        inlet_first_blocked_s: last.inlet_first_blocked_s,
         wall_time_s: wall,
         particle_steps_per_s: if wall > 0.0 {
             particle_steps / wall

@@ -257,9 +257,8 @@ impl<const D: usize> Solver<D> {
         solver.rheology_inputs();
         solver.observe();
         if solver.budget.is_some() {
-            let (_, potential) = solver.energies_now();
             solver.budget = Some(EnergyBudget {
-                potential_energy_j: potential,
+                potential_energy_j: solver.potential_now(),
                 ..Default::default()
             });
         }
@@ -860,15 +859,16 @@ impl<const D: usize> Solver<D> {
         if self.inlet.is_some() {
             self.emit(dt);
         }
-        if self.budget.is_some() {
-            let (kinetic, potential) = self.energies_now();
-            e[9] = kinetic + potential;
-            self.record_budget(&e, potential);
-        }
         self.obs.ppe_iterations = ppe_stats.iterations;
         self.obs.ppe_converged = ppe_stats.converged;
         self.obs.viscosity_iterations = visc_stats.iterations;
         self.observe();
+        if self.budget.is_some() {
+            // the step's end: the kinetic energy is the one just observed
+            let potential = self.potential_now();
+            e[9] = self.obs.kinetic_energy_j + potential;
+            self.record_budget(&e, potential);
+        }
         self.record_tracers();
         let t4 = std::time::Instant::now();
         self.phase_times = PhaseTimes {
@@ -942,8 +942,7 @@ impl<const D: usize> Solver<D> {
         let l0 = self.kernel.l0;
         let rho = self.material.density;
         let axis = self.observe_spec.axis;
-        let ke =
-            0.5 * rho * self.particle_volume * par::sum(nf, |f| self.p.vel[fs + f].norm_squared());
+        let ke = energy::kinetic(rho, self.particle_volume, &self.p.vel[fs..]);
         let vmax = par::max(nf, |f| self.p.vel[fs + f].norm());
         // Main body: largest cluster of fluid particles linked closer than 1.5 l0
         // (neighbour list is from the start of the step; new particles are ignored).
@@ -1008,6 +1007,8 @@ impl<const D: usize> Solver<D> {
                 self.time_ctl.stop_min_time,
             );
         let inlet = self.inlet.as_ref();
+        let inlet_blocked = inlet.is_some_and(|i| i.blocked);
+        let inlet_first_blocked_s = self.observer.update_inlet(self.time, inlet_blocked);
         self.obs = Observables {
             time_s: self.time,
             steps: self.steps,
@@ -1025,7 +1026,8 @@ impl<const D: usize> Solver<D> {
             fluid_volume_m3: nf as f64 * self.particle_volume,
             stopped,
             stop_time_s: self.observer.stop_time,
-            inlet_blocked: inlet.map(|i| i.blocked).unwrap_or(false),
+            inlet_blocked,
+            inlet_first_blocked_s,
             ppe_iterations: self.obs.ppe_iterations,
             viscosity_iterations: self.obs.viscosity_iterations,
             ppe_converged: self.obs.ppe_converged,
@@ -1098,21 +1100,18 @@ impl<const D: usize> Solver<D> {
         if self.budget.is_none() {
             return 0.0;
         }
-        let (kinetic, potential) = self.fluid_energies(u, &x[self.p.fluid_start()..]);
-        kinetic + potential
+        let (rho, v) = (self.material.density, self.particle_volume);
+        let x = &x[self.p.fluid_start()..];
+        energy::kinetic(rho, v, u) + energy::potential(rho, v, &self.gravity, x)
     }
 
-    /// Kinetic and potential energy (J) of the fluid particles as they are.
-    fn energies_now(&self) -> (f64, f64) {
-        let fs = self.p.fluid_start();
-        self.fluid_energies(&self.p.vel[fs..], &self.p.pos[fs..])
-    }
-
-    fn fluid_energies(&self, u: &[SVector<f64, D>], x: &[SVector<f64, D>]) -> (f64, f64) {
-        energy::mechanical(
-            self.material.density * self.particle_volume,
+    /// Potential energy (J) of the fluid particles as they are.
+    fn potential_now(&self) -> f64 {
+        let x = &self.p.pos[self.p.fluid_start()..];
+        energy::potential(
+            self.material.density,
+            self.particle_volume,
             &self.gravity,
-            u,
             x,
         )
     }
@@ -1120,18 +1119,7 @@ impl<const D: usize> Solver<D> {
     /// Books a step's energies `e` (taken before and after each phase, in the
     /// order of [`PhaseEnergies`]) and the potential energy now.
     fn record_budget(&mut self, e: &[f64; 10], potential: f64) {
-        let d = |k: usize| e[k + 1] - e[k];
-        let step = PhaseEnergies {
-            escaped_j: d(0),
-            prediction_j: d(1),
-            first_guard_j: d(2),
-            correction_j: d(3),
-            second_guard_j: d(4),
-            shift_j: d(5),
-            wall_guard_j: d(6),
-            sleep_j: d(7),
-            inlet_j: d(8),
-        };
+        let step = PhaseEnergies::between(e);
         if let Some(b) = self.budget.as_mut() {
             b.potential_energy_j = potential;
             b.last_step = step;
