@@ -89,7 +89,7 @@ pub struct BenchConfig {
     pub warmup: usize,
     pub steps: usize,
     /// Rounds of the scaling cases (at least 1 is run,
-    /// [`BenchConfig::scaling_rounds`]; each case reports its median round).
+    /// `BenchConfig::scaling_rounds`; each case reports its median round).
     pub rounds: usize,
     /// (scene, simulated seconds) for the real-time factor
     pub realtime: Vec<(String, f64)>,
