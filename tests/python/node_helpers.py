@@ -53,13 +53,14 @@ def node_bin() -> Path:
 
 
 def coarse_scene(tmp: Path, name: str, spacing: float, replace: dict[str, str] | None = None) -> Path:
-    """A copy of an example scene with a coarser particle spacing (fast tests)."""
+    """A copy of an example scene (`name` relative to examples/scenes, e.g.
+    "hard/pour-until-full") with a coarser particle spacing (fast tests)."""
     text = (ROOT / "examples" / "scenes" / f"{name}.toml").read_text()
     text = re.sub(r"(?m)^particle_spacing\s*=.*$", f"particle_spacing = {spacing}", text)
     for old, new in (replace or {}).items():
         assert old in text, f"{old!r} not in {name}.toml"
         text = text.replace(old, new)
-    p = tmp / f"{name}-{spacing}.toml"
+    p = tmp / f"{Path(name).name}-{spacing}.toml"
     p.write_text(text)
     return p
 

@@ -23,6 +23,8 @@ sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
 from fmu_helpers import COARSE_SPACING, Slave, fmu_path, integral_of_recorded_rate  # noqa: E402
 
 RATE = 2.0e-3  # m3/s, the default scene's pour rate
+# the hard case of a pour into a small closed formwork until the nozzle is covered
+POUR_UNTIL_FULL = pathlib.Path(__file__).resolve().parents[2] / "examples" / "scenes" / "hard" / "pour-until-full.toml"
 
 INPUTS = {"pour_rate": "m3/s", "yield_stress": "Pa", "plastic_viscosity": "Pa.s"}
 PARAMETERS = {"density", "scene", "particle_spacing", "beta", "mcap_path"}
@@ -180,7 +182,7 @@ def test_pour_on_pause_pour_again(fmu_file):
 def test_a_full_formwork_blocks_the_inlet_and_the_importer_sees_it(fmu_file):
     # the hard case `pour-until-full`: 0.15 m x 0.15 m x 0.2 m of formwork under a
     # nozzle pouring 0.02 m3/s, so it is full after about 0.2 s of the 1.5 s run
-    scene = pathlib.Path(__file__).resolve().parents[2] / "examples" / "scenes" / "hard" / "pour-until-full.toml"
+    scene = POUR_UNTIL_FULL
     r = simulate_fmu(
         fmu_file,
         stop_time=1.5,
@@ -207,7 +209,7 @@ def test_a_full_formwork_blocks_the_inlet_and_the_importer_sees_it(fmu_file):
 
 
 def test_the_importer_is_warned_when_the_formwork_fills(fmu_slave):
-    scene = pathlib.Path(__file__).resolve().parents[2] / "examples" / "scenes" / "hard" / "pour-until-full.toml"
+    scene = POUR_UNTIL_FULL
     s = fmu_slave()
     s.init(scene=str(scene), particle_spacing=COARSE_SPACING, pour_rate=0.02)
     s.advance(1.0, 0.05)

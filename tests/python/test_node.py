@@ -66,9 +66,7 @@ def test_particles_reach_a_cyclone_subscriber(tmp_path):
 def test_a_full_formwork_is_published_on_inlet_blocked(tmp_path):
     # the hard case pour-until-full at 3 cm: 0.15 m x 0.15 m of formwork under a
     # nozzle pouring 0.02 m3/s is full after about 0.2 s of the 0.8 s run
-    text = (h.ROOT / "examples" / "scenes" / "hard" / "pour-until-full.toml").read_text()
-    scene = tmp_path / "pour-until-full.toml"
-    scene.write_text(text.replace("particle_spacing = 0.0125", "particle_spacing = 0.03"))
+    scene = h.coarse_scene(tmp_path, "hard/pour-until-full", 0.03)
     r = h.in_netns("particles", ["--scene", str(scene), "--duration", "0.8", "--rate", "10",
                                  "--log", str(tmp_path / "node.log")])
     assert r["rc"] == 0, r["node_stderr"]
