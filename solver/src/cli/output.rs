@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use crate::{EnergyBudget, Observables, ParticleState, Simulation};
+use crate::{EnergyBudget, Observables, ParticleState, RheologyModel, Simulation};
 
 /// One row of series.csv: the observables, and the energy budget when the
 /// scene keeps one (`observe.energy_budget`).
@@ -72,10 +72,19 @@ pub struct Summary {
     pub particles: usize,
     pub wall_particles: usize,
     pub particle_spacing_m: f64,
+    /// The rheology (`bingham` is the seed's bi-viscosity law, `newtonian`,
+    /// `papanastasiou`, `herschel-bulkley`), as the scene's `material.model`.
+    pub model: RheologyModel,
     pub density_kg_m3: f64,
     pub yield_stress_pa: f64,
     pub plastic_viscosity_pa_s: f64,
     pub beta: f64,
+    /// Papanastasiou's exponent m (s); present for that model only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub papanastasiou_m_s: Option<f64>,
+    /// Herschel-Bulkley's flow index n; present for that model only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub flow_index: Option<f64>,
     pub steps: u64,
     pub simulated_time_s: f64,
     pub stop_time_s: Option<f64>,

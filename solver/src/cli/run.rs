@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use super::output::{self, SeriesRow, Summary};
 use super::{apply, plots, Overrides};
-use crate::{ParticleState, Scene, Simulation};
+use crate::{ParticleState, RheologyModel, Scene, Simulation};
 
 #[derive(Args, Debug, Clone)]
 pub struct RunArgs {
@@ -191,10 +191,15 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         particles: last.particle_count,
         wall_particles: sim.wall_particle_count(),
         particle_spacing_m: scene.particle_spacing,
+        model: scene.material.model,
         density_kg_m3: scene.material.density,
         yield_stress_pa: scene.material.yield_stress,
         plastic_viscosity_pa_s: scene.material.plastic_viscosity,
         beta: scene.material.beta,
+        papanastasiou_m_s: (scene.material.model == RheologyModel::Papanastasiou)
+            .then_some(scene.material.papanastasiou_m),
+        flow_index: (scene.material.model == RheologyModel::HerschelBulkley)
+            .then_some(scene.material.flow_index),
         steps: last.steps,
         simulated_time_s: last.time_s,
         stop_time_s: last.stop_time_s,
@@ -340,13 +345,10 @@ pub fn report(o: &RunOutcome) {
     let s = &o.summary;
     println!("scene            {}", s.scene);
     println!(
-        "particles        {} concrete + {} wall/dummy (l0 = {} m)",
+        "particles        {} fluid + {} wall/dummy (l0 = {} m)",
         s.particles, s.wall_particles, s.particle_spacing_m
     );
-    println!(
-        "material         tau_y = {} Pa, eta = {} Pa s, rho = {} kg/m3, beta = {}",
-        s.yield_stress_pa, s.plastic_viscosity_pa_s, s.density_kg_m3, s.beta
-    );
+    println!("material         {}", material_line(s));
     println!(
         "simulated        {:.3} s in {} steps, {:.2} s wall ({:.3e} particle-steps/s)",
         s.simulated_time_s, s.steps, s.wall_time_s, s.particle_steps_per_s
@@ -380,6 +382,35 @@ pub fn report(o: &RunOutcome) {
         );
     }
     println!("outputs          {}", o.out_dir.display());
+}
+
+/// The report's material line: the model and the parameters it uses.
+fn material_line(s: &Summary) -> String {
+    let rho = format!("rho = {} kg/m3", s.density_kg_m3);
+    match s.model {
+        RheologyModel::Newtonian => {
+            format!("newtonian, eta = {} Pa s, {rho}", s.plastic_viscosity_pa_s)
+        }
+        RheologyModel::Bingham => format!(
+            "bingham (bi-viscosity), tau_y = {} Pa, eta = {} Pa s, {rho}, beta = {}",
+            s.yield_stress_pa, s.plastic_viscosity_pa_s, s.beta
+        ),
+        RheologyModel::Papanastasiou => format!(
+            "papanastasiou (m = {} s), tau_y = {} Pa, eta = {} Pa s, {rho}, unyielded below \
+             beta tau_y / eta with beta = {}",
+            s.papanastasiou_m_s.unwrap_or(f64::NAN),
+            s.yield_stress_pa,
+            s.plastic_viscosity_pa_s,
+            s.beta
+        ),
+        RheologyModel::HerschelBulkley => format!(
+            "herschel-bulkley (n = {}), tau_y = {} Pa, K = {} Pa s^n, {rho}, beta = {}",
+            s.flow_index.unwrap_or(f64::NAN),
+            s.yield_stress_pa,
+            s.plastic_viscosity_pa_s,
+            s.beta
+        ),
+    }
 }
 
 #[cfg(test)]
@@ -443,6 +474,53 @@ mod tests {
                 assert!(json.get("energy_budget").is_none());
             }
         }
+        let _ = std::fs::remove_dir_all(&base);
+    }
+
+    /// summary.json and the report name the rheology a run used, with its own
+    /// parameter: `--model papanastasiou` on `lflow` is not the seed's law,
+    /// and a reader of the summary alone must be able to tell.
+    #[test]
+    fn the_summary_names_the_model_and_its_parameter() {
+        let base = std::env::temp_dir().join(format!("cmps-model-{}", std::process::id()));
+        let cases = [
+            (None, "bingham", None),
+            (
+                Some(RheologyModel::Papanastasiou),
+                "papanastasiou",
+                Some(100.0),
+            ),
+            (
+                Some(RheologyModel::HerschelBulkley),
+                "herschel-bulkley",
+                None,
+            ),
+        ];
+        for (model, name, m) in cases {
+            let dir = base.join(name);
+            let overrides = Overrides {
+                model,
+                end_time: Some(0.005),
+                ..Default::default()
+            };
+            let outcome = run_scene(&dir, "lflow", overrides, false);
+            let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+            let json: serde_json::Value = serde_json::from_str(&summary).unwrap();
+            assert_eq!(json["model"], name, "{summary}");
+            assert_eq!(json.get("papanastasiou_m_s").and_then(|v| v.as_f64()), m);
+            let hb = name == "herschel-bulkley";
+            assert_eq!(json.get("flow_index").is_some(), hb, "{summary}");
+            let line = material_line(&outcome.summary);
+            assert!(line.starts_with(name), "{line}");
+            if m.is_some() {
+                assert!(line.contains("m = 100 s"), "{line}");
+            }
+        }
+        let dir = base.join("water");
+        short_run(&dir, false);
+        let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+        let json: serde_json::Value = serde_json::from_str(&summary).unwrap();
+        assert_eq!(json["model"], "newtonian");
         let _ = std::fs::remove_dir_all(&base);
     }
 
