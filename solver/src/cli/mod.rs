@@ -39,6 +39,12 @@ pub struct Overrides {
     /// Bi-viscosity factor beta (seed: 0.02)
     #[arg(long)]
     pub beta: Option<f64>,
+    /// Papanastasiou exponent m (s; scene default 100), for --model papanastasiou
+    #[arg(long, value_name = "S")]
+    pub papanastasiou_m: Option<f64>,
+    /// Herschel-Bulkley flow index n (scene default 1), for --model herschel-bulkley
+    #[arg(long, value_name = "N")]
+    pub flow_index: Option<f64>,
     /// Particle spacing l0 (m)
     #[arg(long, value_name = "M")]
     pub spacing: Option<f64>,
@@ -80,17 +86,39 @@ pub fn apply(scene: &mut crate::Scene, o: &Overrides) -> Result<(), String> {
     if let Some(m) = o.model {
         scene.material.model = m;
     }
-    if scene.material.model == crate::rheology::RheologyModel::Newtonian {
-        let ignored = [
-            ("--yield-stress", o.yield_stress.filter(|&v| v != 0.0)),
-            ("--beta", o.beta),
-        ];
-        if let Some((flag, _)) = ignored.iter().find(|(_, v)| v.is_some()) {
-            return Err(format!(
-                "{flag} has no effect: scene `{}`'s material is newtonian (add --model bingham)",
-                scene.name
-            ));
-        }
+    use crate::rheology::RheologyModel as M;
+    let model = scene.material.model;
+    let ignored = [
+        (
+            "--yield-stress",
+            o.yield_stress.filter(|&v| v != 0.0),
+            model != M::Newtonian,
+            "bingham",
+        ),
+        ("--beta", o.beta, model != M::Newtonian, "bingham"),
+        (
+            "--papanastasiou-m",
+            o.papanastasiou_m,
+            model == M::Papanastasiou,
+            "papanastasiou",
+        ),
+        (
+            "--flow-index",
+            o.flow_index,
+            model == M::HerschelBulkley,
+            "herschel-bulkley",
+        ),
+    ];
+    if let Some((flag, _, _, wanted)) = ignored.iter().find(|(_, v, used, _)| v.is_some() && !used)
+    {
+        let name = serde_json::to_value(model)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_default();
+        return Err(format!(
+            "{flag} has no effect: scene `{}`'s material is {name} (add --model {wanted})",
+            scene.name
+        ));
     }
     if let Some(v) = o.yield_stress {
         scene.material.yield_stress = v;
@@ -103,6 +131,12 @@ pub fn apply(scene: &mut crate::Scene, o: &Overrides) -> Result<(), String> {
     }
     if let Some(v) = o.beta {
         scene.material.beta = v;
+    }
+    if let Some(v) = o.papanastasiou_m {
+        scene.material.papanastasiou_m = v;
+    }
+    if let Some(v) = o.flow_index {
+        scene.material.flow_index = v;
     }
     if let Some(v) = o.spacing {
         scene.particle_spacing = v;
@@ -119,6 +153,54 @@ pub fn apply(scene: &mut crate::Scene, o: &Overrides) -> Result<(), String> {
 mod tests {
     use super::*;
     use crate::rheology::RheologyModel;
+
+    /// `--papanastasiou-m` and `--flow-index` reach the scene only for the
+    /// model that reads them; for another they are refused by name, and a
+    /// bad value is refused by the scene's own check of the field.
+    #[test]
+    fn a_model_parameter_is_refused_for_a_model_that_ignores_it() {
+        let lflow = crate::Scene::builtin("lflow").unwrap();
+        let m = Overrides {
+            papanastasiou_m: Some(1000.0),
+            ..Default::default()
+        };
+        let e = apply(&mut lflow.clone(), &m).unwrap_err();
+        assert_eq!(
+            e,
+            "--papanastasiou-m has no effect: scene `lflow`'s material is bingham \
+             (add --model papanastasiou)"
+        );
+        let n = Overrides {
+            flow_index: Some(0.5),
+            ..Default::default()
+        };
+        let e = apply(&mut lflow.clone(), &n).unwrap_err();
+        assert!(
+            e.starts_with("--flow-index has no effect") && e.ends_with("herschel-bulkley)"),
+            "{e}"
+        );
+        let mut pap = lflow.clone();
+        let with_model = Overrides {
+            model: Some(RheologyModel::Papanastasiou),
+            ..m.clone()
+        };
+        assert_eq!(apply(&mut pap, &with_model), Ok(()));
+        assert_eq!(pap.material.papanastasiou_m, 1000.0);
+        let mut hb = lflow.clone();
+        let with_model = Overrides {
+            model: Some(RheologyModel::HerschelBulkley),
+            ..n
+        };
+        assert_eq!(apply(&mut hb, &with_model), Ok(()));
+        assert_eq!(hb.material.flow_index, 0.5);
+        let bad = Overrides {
+            model: Some(RheologyModel::Papanastasiou),
+            papanastasiou_m: Some(-1.0),
+            ..Default::default()
+        };
+        let e = apply(&mut lflow.clone(), &bad).unwrap_err();
+        assert!(e.contains("papanastasiou_m"), "{e}");
+    }
 
     #[test]
     fn a_yield_stress_for_a_newtonian_scene_is_refused_unless_the_model_changes() {
