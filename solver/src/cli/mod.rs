@@ -79,14 +79,15 @@ fn parse_model(s: &str) -> Result<crate::rheology::RheologyModel, String> {
 }
 
 /// Apply overrides to a scene and re-validate it (errors name the option).
-/// A yield stress or beta given for a Newtonian material is refused: the law
-/// ignores both, so the run would silently be the scene's fluid
-/// (`run dam-break --yield-stress 100` was plain water).
+/// A material parameter the model does not read is refused: a yield stress or
+/// beta for a Newtonian material (`run dam-break --yield-stress 100` was plain
+/// water), `--papanastasiou-m` or `--flow-index` for another model than theirs,
+/// since the run would silently ignore them.
 pub fn apply(scene: &mut crate::Scene, o: &Overrides) -> Result<(), String> {
+    use crate::rheology::RheologyModel as M;
     if let Some(m) = o.model {
         scene.material.model = m;
     }
-    use crate::rheology::RheologyModel as M;
     let model = scene.material.model;
     let ignored = [
         (
