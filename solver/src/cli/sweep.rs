@@ -16,9 +16,25 @@ pub struct SweepArgs {
     /// Comma-separated yield values (Pa)
     #[arg(long, value_delimiter = ',', default_value = "50,75,100,125")]
     pub yield_stress: Vec<f64>,
+    /// Material model for every case: bingham (the seed's bi-viscosity law),
+    /// papanastasiou, herschel-bulkley (default: the scene's)
+    #[arg(long, value_name = "MODEL", value_parser = super::parse_model)]
+    pub model: Option<crate::rheology::RheologyModel>,
     /// Plastic viscosity (Pa s) for every case
     #[arg(long)]
     pub plastic_viscosity: Option<f64>,
+    /// Density (kg/m3) for every case
+    #[arg(long, value_name = "KG_M3")]
+    pub density: Option<f64>,
+    /// Bi-viscosity factor beta for every case
+    #[arg(long)]
+    pub beta: Option<f64>,
+    /// Papanastasiou exponent m (s), for --model papanastasiou
+    #[arg(long, value_name = "S")]
+    pub papanastasiou_m: Option<f64>,
+    /// Herschel-Bulkley flow index n, for --model herschel-bulkley
+    #[arg(long, value_name = "N")]
+    pub flow_index: Option<f64>,
     /// Particle spacing (m)
     #[arg(long)]
     pub spacing: Option<f64>,
@@ -45,11 +61,15 @@ pub fn sweep(a: &SweepArgs) -> Result<(), String> {
             let args = RunArgs {
                 scene: a.scene.clone(),
                 overrides: Overrides {
+                    model: a.model,
                     yield_stress: Some(*tau),
                     plastic_viscosity: a.plastic_viscosity,
+                    density: a.density,
+                    beta: a.beta,
+                    papanastasiou_m: a.papanastasiou_m,
+                    flow_index: a.flow_index,
                     spacing: a.spacing,
                     end_time: a.end_time,
-                    ..Default::default()
                 },
                 out: Some(base.join(format!("tau-{tau}"))),
                 quiet: true,
@@ -150,4 +170,56 @@ pub fn sweep(a: &SweepArgs) -> Result<(), String> {
     print!("{csv}");
     println!("written to {}", base.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rheology::RheologyModel;
+
+    fn args(dir: &std::path::Path) -> SweepArgs {
+        SweepArgs {
+            scene: "lflow".into(),
+            yield_stress: vec![50.0, 125.0],
+            model: Some(RheologyModel::Papanastasiou),
+            plastic_viscosity: None,
+            density: None,
+            beta: None,
+            papanastasiou_m: Some(300.0),
+            flow_index: None,
+            spacing: Some(0.025),
+            end_time: Some(0.02),
+            out: Some(dir.to_path_buf()),
+        }
+    }
+
+    /// The material options reach every case: sweep.json's rows are the
+    /// cases' summaries, so each names the model and its exponent; an option
+    /// the model does not read is refused before anything runs long.
+    #[test]
+    fn a_sweep_carries_the_model_to_every_case() {
+        let dir = std::env::temp_dir().join(format!("cmps-sweep-{}", std::process::id()));
+        sweep(&args(&dir)).unwrap();
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap())
+                .unwrap();
+        let rows = json.as_array().unwrap();
+        assert_eq!(rows.len(), 2);
+        for (row, tau) in rows.iter().zip([50.0, 125.0]) {
+            assert_eq!(row["model"], "papanastasiou");
+            assert_eq!(row["papanastasiou_m_s"], 300.0);
+            assert_eq!(row["yield_stress_pa"], tau);
+            assert_eq!(row["particle_spacing_m"], 0.025);
+        }
+        let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 3, "{csv}");
+        let mut wrong = args(&dir);
+        wrong.model = None;
+        let e = sweep(&wrong).unwrap_err();
+        assert!(
+            e.contains("--papanastasiou-m has no effect") && e.contains("bingham"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
