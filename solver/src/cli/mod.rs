@@ -20,16 +20,14 @@ pub struct Cli {
     pub command: Command,
 }
 
-/// Material and resolution overrides shared by `run` and `sweep`.
+/// The material options of `run` and `sweep`: each replaces the scene's own
+/// value (for `sweep`, in every case).
 #[derive(clap::Args, Debug, Clone, Default)]
-pub struct Overrides {
+pub struct MaterialOptions {
     /// Material model: bingham (the seed's bi-viscosity law), newtonian,
     /// papanastasiou, herschel-bulkley
     #[arg(long, value_name = "MODEL", value_parser = parse_model)]
     pub model: Option<crate::rheology::RheologyModel>,
-    /// Yield stress tau_y (Pa)
-    #[arg(long, value_name = "PA")]
-    pub yield_stress: Option<f64>,
     /// Plastic viscosity eta (Pa s)
     #[arg(long, value_name = "PA_S")]
     pub plastic_viscosity: Option<f64>,
@@ -45,6 +43,16 @@ pub struct Overrides {
     /// Herschel-Bulkley flow index n (scene default 1), for --model herschel-bulkley
     #[arg(long, value_name = "N")]
     pub flow_index: Option<f64>,
+}
+
+/// Material and resolution overrides of `run` (and of each case of `sweep`).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct Overrides {
+    /// Yield stress tau_y (Pa)
+    #[arg(long, value_name = "PA")]
+    pub yield_stress: Option<f64>,
+    #[command(flatten)]
+    pub material: MaterialOptions,
     /// Particle spacing l0 (m)
     #[arg(long, value_name = "M")]
     pub spacing: Option<f64>,
@@ -85,7 +93,8 @@ fn parse_model(s: &str) -> Result<crate::rheology::RheologyModel, String> {
 /// since the run would silently ignore them.
 pub fn apply(scene: &mut crate::Scene, o: &Overrides) -> Result<(), String> {
     use crate::rheology::RheologyModel as M;
-    if let Some(m) = o.model {
+    let mat = &o.material;
+    if let Some(m) = mat.model {
         scene.material.model = m;
     }
     let model = scene.material.model;
@@ -96,16 +105,16 @@ pub fn apply(scene: &mut crate::Scene, o: &Overrides) -> Result<(), String> {
             model != M::Newtonian,
             "bingham",
         ),
-        ("--beta", o.beta, model != M::Newtonian, "bingham"),
+        ("--beta", mat.beta, model != M::Newtonian, "bingham"),
         (
             "--papanastasiou-m",
-            o.papanastasiou_m,
+            mat.papanastasiou_m,
             model == M::Papanastasiou,
             "papanastasiou",
         ),
         (
             "--flow-index",
-            o.flow_index,
+            mat.flow_index,
             model == M::HerschelBulkley,
             "herschel-bulkley",
         ),
@@ -124,19 +133,19 @@ pub fn apply(scene: &mut crate::Scene, o: &Overrides) -> Result<(), String> {
     if let Some(v) = o.yield_stress {
         scene.material.yield_stress = v;
     }
-    if let Some(v) = o.plastic_viscosity {
+    if let Some(v) = mat.plastic_viscosity {
         scene.material.plastic_viscosity = v;
     }
-    if let Some(v) = o.density {
+    if let Some(v) = mat.density {
         scene.material.density = v;
     }
-    if let Some(v) = o.beta {
+    if let Some(v) = mat.beta {
         scene.material.beta = v;
     }
-    if let Some(v) = o.papanastasiou_m {
+    if let Some(v) = mat.papanastasiou_m {
         scene.material.papanastasiou_m = v;
     }
-    if let Some(v) = o.flow_index {
+    if let Some(v) = mat.flow_index {
         scene.material.flow_index = v;
     }
     if let Some(v) = o.spacing {
@@ -162,7 +171,10 @@ mod tests {
     fn a_model_parameter_is_refused_for_a_model_that_ignores_it() {
         let lflow = crate::Scene::builtin("lflow").unwrap();
         let m = Overrides {
-            papanastasiou_m: Some(1000.0),
+            material: MaterialOptions {
+                papanastasiou_m: Some(1000.0),
+                ..Default::default()
+            },
             ..Default::default()
         };
         let e = apply(&mut lflow.clone(), &m).unwrap_err();
@@ -172,7 +184,10 @@ mod tests {
              (add --model papanastasiou)"
         );
         let n = Overrides {
-            flow_index: Some(0.5),
+            material: MaterialOptions {
+                flow_index: Some(0.5),
+                ..Default::default()
+            },
             ..Default::default()
         };
         let e = apply(&mut lflow.clone(), &n).unwrap_err();
@@ -181,22 +196,21 @@ mod tests {
             "{e}"
         );
         let mut pap = lflow.clone();
-        let with_model = Overrides {
-            model: Some(RheologyModel::Papanastasiou),
-            ..m.clone()
-        };
+        let mut with_model = m.clone();
+        with_model.material.model = Some(RheologyModel::Papanastasiou);
         assert_eq!(apply(&mut pap, &with_model), Ok(()));
         assert_eq!(pap.material.papanastasiou_m, 1000.0);
         let mut hb = lflow.clone();
-        let with_model = Overrides {
-            model: Some(RheologyModel::HerschelBulkley),
-            ..n
-        };
+        let mut with_model = n;
+        with_model.material.model = Some(RheologyModel::HerschelBulkley);
         assert_eq!(apply(&mut hb, &with_model), Ok(()));
         assert_eq!(hb.material.flow_index, 0.5);
         let bad = Overrides {
-            model: Some(RheologyModel::Papanastasiou),
-            papanastasiou_m: Some(-1.0),
+            material: MaterialOptions {
+                model: Some(RheologyModel::Papanastasiou),
+                papanastasiou_m: Some(-1.0),
+                ..Default::default()
+            },
             ..Default::default()
         };
         let e = apply(&mut lflow.clone(), &bad).unwrap_err();
@@ -216,7 +230,10 @@ mod tests {
             "{e}"
         );
         let beta = Overrides {
-            beta: Some(0.01),
+            material: MaterialOptions {
+                beta: Some(0.01),
+                ..Default::default()
+            },
             ..Default::default()
         };
         assert!(apply(&mut water.clone(), &beta)
@@ -228,10 +245,8 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(apply(&mut water.clone(), &zero), Ok(()));
-        let bingham = Overrides {
-            model: Some(RheologyModel::Bingham),
-            ..o
-        };
+        let mut bingham = o;
+        bingham.material.model = Some(RheologyModel::Bingham);
         assert_eq!(apply(&mut water, &bingham), Ok(()));
         assert_eq!(water.material.model, RheologyModel::Bingham);
         assert_eq!(water.material.yield_stress, 100.0);

@@ -499,7 +499,10 @@ mod tests {
         for (model, name, m) in cases {
             let dir = base.join(name);
             let overrides = Overrides {
-                model,
+                material: crate::cli::MaterialOptions {
+                    model,
+                    ..Default::default()
+                },
                 end_time: Some(0.005),
                 ..Default::default()
             };

@@ -6,7 +6,7 @@ use clap::Args;
 use rayon::prelude::*;
 
 use super::run::{run, RunArgs};
-use super::{plots, Overrides};
+use super::{plots, MaterialOptions, Overrides};
 
 #[derive(Args, Debug, Clone)]
 pub struct SweepArgs {
@@ -16,25 +16,8 @@ pub struct SweepArgs {
     /// Comma-separated yield values (Pa)
     #[arg(long, value_delimiter = ',', default_value = "50,75,100,125")]
     pub yield_stress: Vec<f64>,
-    /// Material model for every case: bingham (the seed's bi-viscosity law),
-    /// papanastasiou, herschel-bulkley (default: the scene's)
-    #[arg(long, value_name = "MODEL", value_parser = super::parse_model)]
-    pub model: Option<crate::rheology::RheologyModel>,
-    /// Plastic viscosity (Pa s) for every case
-    #[arg(long)]
-    pub plastic_viscosity: Option<f64>,
-    /// Density (kg/m3) for every case
-    #[arg(long, value_name = "KG_M3")]
-    pub density: Option<f64>,
-    /// Bi-viscosity factor beta for every case
-    #[arg(long)]
-    pub beta: Option<f64>,
-    /// Papanastasiou exponent m (s), for --model papanastasiou
-    #[arg(long, value_name = "S")]
-    pub papanastasiou_m: Option<f64>,
-    /// Herschel-Bulkley flow index n, for --model herschel-bulkley
-    #[arg(long, value_name = "N")]
-    pub flow_index: Option<f64>,
+    #[command(flatten)]
+    pub material: MaterialOptions,
     /// Particle spacing (m)
     #[arg(long)]
     pub spacing: Option<f64>,
@@ -61,13 +44,8 @@ pub fn sweep(a: &SweepArgs) -> Result<(), String> {
             let args = RunArgs {
                 scene: a.scene.clone(),
                 overrides: Overrides {
-                    model: a.model,
                     yield_stress: Some(*tau),
-                    plastic_viscosity: a.plastic_viscosity,
-                    density: a.density,
-                    beta: a.beta,
-                    papanastasiou_m: a.papanastasiou_m,
-                    flow_index: a.flow_index,
+                    material: a.material.clone(),
                     spacing: a.spacing,
                     end_time: a.end_time,
                 },
@@ -181,12 +159,11 @@ mod tests {
         SweepArgs {
             scene: "lflow".into(),
             yield_stress: vec![50.0, 125.0],
-            model: Some(RheologyModel::Papanastasiou),
-            plastic_viscosity: None,
-            density: None,
-            beta: None,
-            papanastasiou_m: Some(300.0),
-            flow_index: None,
+            material: MaterialOptions {
+                model: Some(RheologyModel::Papanastasiou),
+                papanastasiou_m: Some(300.0),
+                ..Default::default()
+            },
             spacing: Some(0.025),
             end_time: Some(0.02),
             out: Some(dir.to_path_buf()),
@@ -214,7 +191,7 @@ mod tests {
         let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
         assert_eq!(csv.lines().count(), 3, "{csv}");
         let mut wrong = args(&dir);
-        wrong.model = None;
+        wrong.material.model = None;
         let e = sweep(&wrong).unwrap_err();
         assert!(
             e.contains("--papanastasiou-m has no effect") && e.contains("bingham"),
