@@ -104,6 +104,22 @@ impl Rheology {
         self.has_yield_stress()
     }
 
+    /// Papanastasiou's exponent m (s) where the law reads it: that model with
+    /// a yield stress (without one, [`Rheology::effective_viscosity`] is the
+    /// plain plastic viscosity).
+    pub fn papanastasiou_exponent(&self) -> Option<f64> {
+        (self.model == RheologyModel::Papanastasiou && self.has_yield_stress())
+            .then_some(self.papanastasiou_m)
+    }
+
+    /// Herschel-Bulkley's flow index n where the law reads it: that model with
+    /// a yield stress (without one the law is the plain plastic viscosity, a
+    /// Newtonian fluid: a power law is not modelled).
+    pub fn herschel_bulkley_index(&self) -> Option<f64> {
+        (self.model == RheologyModel::HerschelBulkley && self.has_yield_stress())
+            .then_some(self.flow_index)
+    }
+
     /// Critical shear rate pi_c = beta tau_y / eta (seed eq. 13); 0 without yield stress.
     pub fn critical_shear_rate(&self) -> f64 {
         if !self.has_yield_stress() {
@@ -217,6 +233,36 @@ mod tests {
         let g = 10.0;
         let bingham = 10.0 + 100.0 / g;
         assert!((r.effective_viscosity(g) - bingham).abs() < 1e-9 * bingham + 1e-12);
+    }
+
+    /// The model parameters are reported (and accepted from the command line)
+    /// exactly where the law reads them: a Herschel-Bulkley index without a
+    /// yield stress would be silently Newtonian.
+    #[test]
+    fn a_model_parameter_is_read_only_by_its_law_with_a_yield_stress() {
+        let mut r = Rheology::bingham(50.0, 20.0, 0.02);
+        (r.papanastasiou_m, r.flow_index) = (300.0, 0.5);
+        assert_eq!(
+            (r.papanastasiou_exponent(), r.herschel_bulkley_index()),
+            (None, None)
+        );
+        r.model = RheologyModel::Papanastasiou;
+        assert_eq!(r.papanastasiou_exponent(), Some(300.0));
+        assert_eq!(r.herschel_bulkley_index(), None);
+        r.model = RheologyModel::HerschelBulkley;
+        assert_eq!(r.herschel_bulkley_index(), Some(0.5));
+        assert_eq!(r.papanastasiou_exponent(), None);
+        // without a yield stress neither law reads its parameter
+        for model in [RheologyModel::Papanastasiou, RheologyModel::HerschelBulkley] {
+            let plain = Rheology {
+                model,
+                yield_stress: 0.0,
+                ..r
+            };
+            assert_eq!(plain.effective_viscosity(4.0), 20.0);
+            assert_eq!(plain.papanastasiou_exponent(), None);
+            assert_eq!(plain.herschel_bulkley_index(), None);
+        }
     }
 
     #[test]

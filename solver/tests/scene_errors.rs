@@ -88,6 +88,33 @@ fn physically_impossible_values_name_their_field() {
     }
 }
 
+/// A Herschel-Bulkley index without a yield stress would be ignored (the law
+/// is then the plain plastic viscosity): refused, naming the index; with a
+/// yield stress, or at n = 1, the same material passes.
+#[test]
+fn a_flow_index_without_a_yield_stress_is_refused() {
+    let hb = |tau: &str, n: &str| {
+        lflow_with(
+            "model = \"bingham\"\n",
+            &format!("model = \"herschel-bulkley\"\nflow_index = {n}\n"),
+        )
+        .and_then(|s| {
+            let mut s = s;
+            s.material.yield_stress = tau.parse().unwrap();
+            s.validate().map(|()| s)
+        })
+    };
+    let err = hb("0.0", "0.5").unwrap_err();
+    let msg = err.to_string();
+    assert_eq!(field_of(err), "material.flow_index", "{msg}");
+    assert!(
+        msg.contains("flow_index = 0.5") && msg.contains("yield_stress"),
+        "{msg}"
+    );
+    assert!(hb("125.0", "0.5").is_ok());
+    assert!(hb("0.0", "1.0").is_ok());
+}
+
 #[test]
 fn syntax_and_type_errors_give_line_and_field() {
     // wrong type

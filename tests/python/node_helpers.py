@@ -91,7 +91,7 @@ def _types():
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import node_msgs
 
-    return node_msgs.PointCloud2, node_msgs.Float64, node_msgs.Clock
+    return node_msgs.PointCloud2, node_msgs.Float64, node_msgs.Clock, node_msgs.Bool
 
 
 class Peer:
@@ -105,7 +105,7 @@ class Peer:
         from cyclonedds.topic import Topic
         from cyclonedds.util import duration
 
-        PointCloud2, Float64, Clock = _types()
+        PointCloud2, Float64, Clock, Bool = _types()
         self.Float64 = Float64
         self.dp = DomainParticipant(0)
         rel = Policy.Reliability.Reliable(duration(seconds=1))
@@ -115,7 +115,6 @@ class Peer:
         q_latched = Qos(rel, Policy.History.KeepLast(1), Policy.Durability.TransientLocal, xcdr1)
         q_clock = Qos(Policy.Reliability.BestEffort, keep, Policy.Durability.Volatile, xcdr1)
         q_state = Qos(rel, keep, Policy.Durability.TransientLocal, xcdr1)
-        import node_msgs
 
         self.readers = {
             "/concrete/particles": DataReader(self.dp, Topic(self.dp, "rt/concrete/particles", PointCloud2), qos=q_data),
@@ -123,7 +122,7 @@ class Peer:
             "/concrete/walls": DataReader(self.dp, Topic(self.dp, "rt/concrete/walls", PointCloud2), qos=q_latched),
             "/clock": DataReader(self.dp, Topic(self.dp, "rt/clock", Clock), qos=q_clock),
             "/concrete/inlet_blocked": DataReader(
-                self.dp, Topic(self.dp, "rt/concrete/inlet_blocked", node_msgs.Bool), qos=q_state),
+                self.dp, Topic(self.dp, "rt/concrete/inlet_blocked", Bool), qos=q_state),
         }
         self._pour_writer = None
         self._writer_args = (DataWriter, Topic, Qos(rel, Policy.History.KeepLast(10), Policy.Durability.Volatile, xcdr1))
@@ -160,7 +159,7 @@ class Peer:
         from cyclonedds.topic import Topic
         from cyclonedds.util import duration
 
-        PointCloud2, _, _ = _types()
+        PointCloud2, _, _, _ = _types()
         q = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(1),
                 Policy.Durability.TransientLocal, Policy.DataRepresentation(use_cdrv0_representation=True))
         r = DataReader(self.dp, self.readers["/concrete/walls"].topic, qos=q)

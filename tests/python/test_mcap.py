@@ -62,7 +62,8 @@ def check_mcap(path: Path, frames: int) -> list:
             if channel.topic == "/clock":
                 assert decoded.clock.sec * 1_000_000_000 + decoded.clock.nanosec == message.log_time
             if channel.topic == "/concrete/inlet_blocked":
-                assert decoded.data in (True, False)
+                # a bool, not an integer that compares equal to one (a uint8 schema would)
+                assert isinstance(decoded.data, bool), type(decoded.data)
                 blocked.append(decoded.data)
         expected = {"/concrete/particles": frames, "/concrete/flow_distance": frames, "/clock": frames,
                     "/concrete/inlet_blocked": frames, "/concrete/walls": 1}

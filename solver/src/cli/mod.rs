@@ -87,72 +87,69 @@ fn parse_model(s: &str) -> Result<crate::rheology::RheologyModel, String> {
 }
 
 /// Apply overrides to a scene and re-validate it (errors name the option).
-/// A material parameter the model does not read is refused: a yield stress or
-/// beta for a Newtonian material (`run dam-break --yield-stress 100` was plain
-/// water), `--papanastasiou-m` or `--flow-index` for another model than theirs,
-/// since the run would silently ignore them.
+/// A material parameter the law does not read is refused, since the run would
+/// silently ignore it: a yield stress or beta for a Newtonian material (`run
+/// dam-break --yield-stress 100` was plain water), `--papanastasiou-m` or
+/// `--flow-index` unless the law reads them (`Rheology::papanastasiou_exponent`,
+/// `Rheology::herschel_bulkley_index`: their model, with a yield stress).
 pub fn apply(scene: &mut crate::Scene, o: &Overrides) -> Result<(), String> {
-    use crate::rheology::RheologyModel as M;
+    use crate::rheology::{Rheology, RheologyModel as M};
     let mat = &o.material;
     if let Some(m) = mat.model {
         scene.material.model = m;
     }
-    let model = scene.material.model;
-    let ignored = [
+    let assign = [
+        (o.yield_stress, &mut scene.material.yield_stress),
+        (mat.plastic_viscosity, &mut scene.material.plastic_viscosity),
+        (mat.density, &mut scene.material.density),
+        (mat.beta, &mut scene.material.beta),
+        (mat.papanastasiou_m, &mut scene.material.papanastasiou_m),
+        (mat.flow_index, &mut scene.material.flow_index),
+        (o.spacing, &mut scene.particle_spacing),
+        (o.end_time, &mut scene.time.end_time),
+    ];
+    for (value, field) in assign {
+        if let Some(v) = value {
+            *field = v;
+        }
+    }
+    let law = Rheology::of(&scene.material);
+    let newtonian = law.model == M::Newtonian;
+    let unread = [
         (
             "--yield-stress",
-            o.yield_stress.filter(|&v| v != 0.0),
-            model != M::Newtonian,
-            "bingham",
+            o.yield_stress.is_some_and(|v| v != 0.0) && newtonian,
+            M::Bingham,
         ),
-        ("--beta", mat.beta, model != M::Newtonian, "bingham"),
+        ("--beta", mat.beta.is_some() && newtonian, M::Bingham),
         (
             "--papanastasiou-m",
-            mat.papanastasiou_m,
-            model == M::Papanastasiou,
-            "papanastasiou",
+            mat.papanastasiou_m.is_some() && law.papanastasiou_exponent().is_none(),
+            M::Papanastasiou,
         ),
         (
             "--flow-index",
-            mat.flow_index,
-            model == M::HerschelBulkley,
-            "herschel-bulkley",
+            mat.flow_index.is_some() && law.herschel_bulkley_index().is_none(),
+            M::HerschelBulkley,
         ),
     ];
-    if let Some((flag, _, _, wanted)) = ignored.iter().find(|(_, v, used, _)| v.is_some() && !used)
-    {
-        let name = serde_json::to_value(model)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_owned))
-            .unwrap_or_default();
+    if let Some((flag, _, wanted)) = unread.iter().find(|(_, refused, _)| *refused) {
+        let name = |m: M| {
+            serde_json::to_value(m)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_owned))
+                .unwrap_or_default()
+        };
+        let (what, hint) = if law.model == *wanted {
+            (" without a yield stress", "--yield-stress PA".to_string())
+        } else {
+            ("", format!("--model {}", name(*wanted)))
+        };
         return Err(format!(
-            "{flag} has no effect: scene `{}`'s material is {name} (add --model {wanted})",
-            scene.name
+            "{flag} has no effect: scene `{}`'s material is {}{what} (add {hint})",
+            scene.name,
+            name(law.model)
         ));
-    }
-    if let Some(v) = o.yield_stress {
-        scene.material.yield_stress = v;
-    }
-    if let Some(v) = mat.plastic_viscosity {
-        scene.material.plastic_viscosity = v;
-    }
-    if let Some(v) = mat.density {
-        scene.material.density = v;
-    }
-    if let Some(v) = mat.beta {
-        scene.material.beta = v;
-    }
-    if let Some(v) = mat.papanastasiou_m {
-        scene.material.papanastasiou_m = v;
-    }
-    if let Some(v) = mat.flow_index {
-        scene.material.flow_index = v;
-    }
-    if let Some(v) = o.spacing {
-        scene.particle_spacing = v;
-    }
-    if let Some(v) = o.end_time {
-        scene.time.end_time = v;
     }
     scene
         .validate()
@@ -215,6 +212,30 @@ mod tests {
         };
         let e = apply(&mut lflow.clone(), &bad).unwrap_err();
         assert!(e.contains("papanastasiou_m"), "{e}");
+        // the right model without a yield stress does not read its parameter either
+        let water = crate::Scene::builtin("dam-break").unwrap();
+        let mut plain = hb_with(0.5);
+        let e = apply(&mut water.clone(), &plain).unwrap_err();
+        assert_eq!(
+            e,
+            "--flow-index has no effect: scene `dam-break`'s material is herschel-bulkley \
+             without a yield stress (add --yield-stress PA)"
+        );
+        plain.yield_stress = Some(10.0);
+        let mut yielding = water.clone();
+        assert_eq!(apply(&mut yielding, &plain), Ok(()));
+        assert_eq!(yielding.material.flow_index, 0.5);
+    }
+
+    fn hb_with(n: f64) -> Overrides {
+        Overrides {
+            material: MaterialOptions {
+                model: Some(RheologyModel::HerschelBulkley),
+                flow_index: Some(n),
+                ..Default::default()
+            },
+            ..Default::default()
+        }
     }
 
     #[test]

@@ -79,10 +79,12 @@ pub struct Summary {
     pub yield_stress_pa: f64,
     pub plastic_viscosity_pa_s: f64,
     pub beta: f64,
-    /// Papanastasiou's exponent m (s); present for that model only.
+    /// Papanastasiou's exponent m (s); present where the law reads it (that
+    /// model with a yield stress, `Rheology::papanastasiou_exponent`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub papanastasiou_m_s: Option<f64>,
-    /// Herschel-Bulkley's flow index n; present for that model only.
+    /// Herschel-Bulkley's flow index n; present where the law reads it (that
+    /// model with a yield stress, `Rheology::herschel_bulkley_index`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub flow_index: Option<f64>,
     pub steps: u64,

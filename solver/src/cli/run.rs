@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use super::output::{self, SeriesRow, Summary};
 use super::{apply, plots, Overrides};
-use crate::{ParticleState, RheologyModel, Scene, Simulation};
+use crate::{ParticleState, Rheology, RheologyModel, Scene, Simulation};
 
 #[derive(Args, Debug, Clone)]
 pub struct RunArgs {
@@ -185,6 +185,7 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
             .chain(p.velocity.iter())
             .all(|v| v.is_finite())
     });
+    let law = Rheology::of(&scene.material);
     let summary = Summary {
         scene: scene.name.clone(),
         dimension: scene.dimension,
@@ -196,10 +197,8 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome, String> {
         yield_stress_pa: scene.material.yield_stress,
         plastic_viscosity_pa_s: scene.material.plastic_viscosity,
         beta: scene.material.beta,
-        papanastasiou_m_s: (scene.material.model == RheologyModel::Papanastasiou)
-            .then_some(scene.material.papanastasiou_m),
-        flow_index: (scene.material.model == RheologyModel::HerschelBulkley)
-            .then_some(scene.material.flow_index),
+        papanastasiou_m_s: law.papanastasiou_exponent(),
+        flow_index: law.herschel_bulkley_index(),
         steps: last.steps,
         simulated_time_s: last.time_s,
         stop_time_s: last.stop_time_s,

@@ -203,6 +203,23 @@ pub(super) fn validate(s: &Scene) -> R {
             .check(v)
             .map_err(|why| SceneError::invalid(format!("material.{}", range.name), why))?;
     }
+    // Without a yield stress the law is the plain plastic viscosity
+    // (`Rheology::herschel_bulkley_index`): an index other than 1 would be
+    // ignored, the fluid silently Newtonian.
+    if m.model == crate::rheology::RheologyModel::HerschelBulkley
+        && m.flow_index != 1.0
+        && !crate::rheology::Rheology::of(m).has_yield_stress()
+    {
+        return Err(SceneError::invalid(
+            "material.flow_index",
+            format!(
+                "herschel-bulkley without a yield stress is the plain plastic viscosity here (a power \
+                 law is not modelled), so flow_index = {} would be ignored: give \
+                 material.yield_stress > 0, or flow_index = 1",
+                number(m.flow_index)
+            ),
+        ));
+    }
 
     vector("gravity", &s.gravity, d)?;
     let g = s.gravity.iter().map(|x| x * x).sum::<f64>().sqrt();
