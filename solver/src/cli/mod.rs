@@ -78,6 +78,14 @@ pub enum Command {
     },
 }
 
+/// A model's name as a scene file and `--model` spell it (its serde name).
+pub(crate) fn model_name(m: crate::rheology::RheologyModel) -> String {
+    serde_json::to_value(m)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_default()
+}
+
 /// A `--model` value, read by the scene file's own (serde) names.
 fn parse_model(s: &str) -> Result<crate::rheology::RheologyModel, String> {
     use serde::de::value::{Error, StrDeserializer};
@@ -134,21 +142,15 @@ pub fn apply(scene: &mut crate::Scene, o: &Overrides) -> Result<(), String> {
         ),
     ];
     if let Some((flag, _, wanted)) = unread.iter().find(|(_, refused, _)| *refused) {
-        let name = |m: M| {
-            serde_json::to_value(m)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_owned))
-                .unwrap_or_default()
-        };
         let (what, hint) = if law.model == *wanted {
             (" without a yield stress", "--yield-stress PA".to_string())
         } else {
-            ("", format!("--model {}", name(*wanted)))
+            ("", format!("--model {}", model_name(*wanted)))
         };
         return Err(format!(
             "{flag} has no effect: scene `{}`'s material is {}{what} (add {hint})",
             scene.name,
-            name(law.model)
+            model_name(law.model)
         ));
     }
     scene
@@ -280,6 +282,15 @@ mod tests {
             Ok(RheologyModel::HerschelBulkley)
         );
         assert_eq!(parse_model("newtonian"), Ok(RheologyModel::Newtonian));
+        // model_name is parse_model's inverse
+        for m in [
+            RheologyModel::Newtonian,
+            RheologyModel::Bingham,
+            RheologyModel::Papanastasiou,
+            RheologyModel::HerschelBulkley,
+        ] {
+            assert_eq!(parse_model(&model_name(m)), Ok(m));
+        }
         let e = parse_model("Bingham").unwrap_err();
         assert!(
             e.contains("unknown variant `Bingham`") && e.contains("`bingham`"),

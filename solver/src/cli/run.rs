@@ -383,31 +383,30 @@ pub fn report(o: &RunOutcome) {
     println!("outputs          {}", o.out_dir.display());
 }
 
-/// The report's material line: the model and the parameters it uses.
+/// The report's material line: the model and the parameters its law reads
+/// (a Papanastasiou or Herschel-Bulkley material without a yield stress is
+/// the plain plastic viscosity, so its exponent or index is not shown).
 fn material_line(s: &Summary) -> String {
     let rho = format!("rho = {} kg/m3", s.density_kg_m3);
-    match s.model {
-        RheologyModel::Newtonian => {
-            format!("newtonian, eta = {} Pa s, {rho}", s.plastic_viscosity_pa_s)
+    let (tau, eta) = (s.yield_stress_pa, s.plastic_viscosity_pa_s);
+    let yield_part = format!("tau_y = {tau} Pa, eta = {eta} Pa s, {rho}");
+    match (s.model, s.papanastasiou_m_s, s.flow_index) {
+        (RheologyModel::Newtonian, _, _) => format!("newtonian, eta = {eta} Pa s, {rho}"),
+        (RheologyModel::Bingham, _, _) => {
+            format!("bingham (bi-viscosity), {yield_part}, beta = {}", s.beta)
         }
-        RheologyModel::Bingham => format!(
-            "bingham (bi-viscosity), tau_y = {} Pa, eta = {} Pa s, {rho}, beta = {}",
-            s.yield_stress_pa, s.plastic_viscosity_pa_s, s.beta
-        ),
-        RheologyModel::Papanastasiou => format!(
-            "papanastasiou (m = {} s), tau_y = {} Pa, eta = {} Pa s, {rho}, unyielded below \
-             beta tau_y / eta with beta = {}",
-            s.papanastasiou_m_s.unwrap_or(f64::NAN),
-            s.yield_stress_pa,
-            s.plastic_viscosity_pa_s,
+        (RheologyModel::Papanastasiou, Some(m), _) => format!(
+            "papanastasiou (m = {m} s), {yield_part}, unyielded below beta tau_y / eta with \
+             beta = {}",
             s.beta
         ),
-        RheologyModel::HerschelBulkley => format!(
-            "herschel-bulkley (n = {}), tau_y = {} Pa, K = {} Pa s^n, {rho}, beta = {}",
-            s.flow_index.unwrap_or(f64::NAN),
-            s.yield_stress_pa,
-            s.plastic_viscosity_pa_s,
+        (RheologyModel::HerschelBulkley, _, Some(n)) => format!(
+            "herschel-bulkley (n = {n}), tau_y = {tau} Pa, K = {eta} Pa s^n, {rho}, beta = {}",
             s.beta
+        ),
+        (model, _, _) => format!(
+            "{} without a yield stress: the plain viscosity eta = {eta} Pa s, {rho}",
+            super::model_name(model)
         ),
     }
 }
@@ -519,10 +518,22 @@ mod tests {
             }
         }
         let dir = base.join("water");
-        short_run(&dir, false);
+        let water = short_run(&dir, false);
         let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap();
         let json: serde_json::Value = serde_json::from_str(&summary).unwrap();
         assert_eq!(json["model"], "newtonian");
+        assert!(material_line(&water.summary).starts_with("newtonian, eta = 0.001 Pa s"));
+        // Papanastasiou without a yield stress reads no exponent: none is shown
+        let plain = Summary {
+            model: RheologyModel::Papanastasiou,
+            papanastasiou_m_s: None,
+            ..water.summary
+        };
+        let line = material_line(&plain);
+        assert!(
+            line.starts_with("papanastasiou without a yield stress") && !line.contains("NaN"),
+            "{line}"
+        );
         let _ = std::fs::remove_dir_all(&base);
     }
 
