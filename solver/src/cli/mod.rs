@@ -163,32 +163,35 @@ mod tests {
     use super::*;
     use crate::rheology::RheologyModel;
 
-    /// `--papanastasiou-m` and `--flow-index` reach the scene only for the
-    /// model that reads them; for another they are refused by name, and a
-    /// bad value is refused by the scene's own check of the field.
+    /// Overrides of the material options alone.
+    fn material(m: MaterialOptions) -> Overrides {
+        Overrides {
+            material: m,
+            ..Default::default()
+        }
+    }
+
+    /// `--papanastasiou-m` and `--flow-index` reach the scene only where the
+    /// law reads them (their model, with a yield stress); elsewhere they are
+    /// refused by name, and a bad value is refused by the scene's own check
+    /// of the field.
     #[test]
     fn a_model_parameter_is_refused_for_a_model_that_ignores_it() {
         let lflow = crate::Scene::builtin("lflow").unwrap();
-        let m = Overrides {
-            material: MaterialOptions {
-                papanastasiou_m: Some(1000.0),
-                ..Default::default()
-            },
+        let m = material(MaterialOptions {
+            papanastasiou_m: Some(1000.0),
             ..Default::default()
-        };
+        });
         let e = apply(&mut lflow.clone(), &m).unwrap_err();
         assert_eq!(
             e,
             "--papanastasiou-m has no effect: scene `lflow`'s material is bingham \
              (add --model papanastasiou)"
         );
-        let n = Overrides {
-            material: MaterialOptions {
-                flow_index: Some(0.5),
-                ..Default::default()
-            },
+        let n = material(MaterialOptions {
+            flow_index: Some(0.5),
             ..Default::default()
-        };
+        });
         let e = apply(&mut lflow.clone(), &n).unwrap_err();
         assert!(
             e.starts_with("--flow-index has no effect") && e.ends_with("herschel-bulkley)"),
@@ -204,19 +207,20 @@ mod tests {
         with_model.material.model = Some(RheologyModel::HerschelBulkley);
         assert_eq!(apply(&mut hb, &with_model), Ok(()));
         assert_eq!(hb.material.flow_index, 0.5);
-        let bad = Overrides {
-            material: MaterialOptions {
-                model: Some(RheologyModel::Papanastasiou),
-                papanastasiou_m: Some(-1.0),
-                ..Default::default()
-            },
+        let bad = material(MaterialOptions {
+            model: Some(RheologyModel::Papanastasiou),
+            papanastasiou_m: Some(-1.0),
             ..Default::default()
-        };
+        });
         let e = apply(&mut lflow.clone(), &bad).unwrap_err();
         assert!(e.contains("papanastasiou_m"), "{e}");
         // the right model without a yield stress does not read its parameter either
         let water = crate::Scene::builtin("dam-break").unwrap();
-        let mut plain = hb_with(0.5);
+        let mut plain = material(MaterialOptions {
+            model: Some(RheologyModel::HerschelBulkley),
+            flow_index: Some(0.5),
+            ..Default::default()
+        });
         let e = apply(&mut water.clone(), &plain).unwrap_err();
         assert_eq!(
             e,
@@ -227,17 +231,6 @@ mod tests {
         let mut yielding = water.clone();
         assert_eq!(apply(&mut yielding, &plain), Ok(()));
         assert_eq!(yielding.material.flow_index, 0.5);
-    }
-
-    fn hb_with(n: f64) -> Overrides {
-        Overrides {
-            material: MaterialOptions {
-                model: Some(RheologyModel::HerschelBulkley),
-                flow_index: Some(n),
-                ..Default::default()
-            },
-            ..Default::default()
-        }
     }
 
     #[test]
@@ -252,13 +245,10 @@ mod tests {
             e.starts_with("--yield-stress has no effect") && e.contains("dam-break"),
             "{e}"
         );
-        let beta = Overrides {
-            material: MaterialOptions {
-                beta: Some(0.01),
-                ..Default::default()
-            },
+        let beta = material(MaterialOptions {
+            beta: Some(0.01),
             ..Default::default()
-        };
+        });
         assert!(apply(&mut water.clone(), &beta)
             .unwrap_err()
             .starts_with("--beta"));
